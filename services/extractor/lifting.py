@@ -4,7 +4,7 @@ A monocular image fixes a hand's depth only through its size, and one person's h
 video. MediaPipe's world landmarks carry a size too, but they squash the palm across the knuckles (on the stub
 planner's hand, index-to-pinky knuckle spacing 3.1-5.4 cm per video against 5.8 cm) by a different amount in every
 video, which biases the depth by 10-37 %. So the hand's size comes from an adult-population prior instead:
-1. the rigid palm (wrist and the four finger MCP joints, PALM_KEYPOINTS) is a fixed planar model, PALM_MODEL_M,
+1. the rigid palm (wrist and the four finger MCP joints, PALM) is a fixed planar model, PALM_MODEL_M,
    scaled to `LiftConfig.palm_size_m` when given;
 2. each frame poses that model against its five 2D keypoints: a near-planar palm allows two poses that project
    alike (IPPE gives both), and the one nearer the rotation MediaPipe's 3D landmarks show is kept, then refined by
@@ -29,9 +29,9 @@ from services.extractor.keypoints import HandTrack
 from shared.errors import InvalidInput
 from shared.geometry import palm_frame
 
-PALM_KEYPOINTS = (0, 5, 9, 13, 17)
-"""Wrist and the index, middle, ring and pinky MCP joints: the rigid palm (MediaPipe order)."""
-PALM = list(PALM_KEYPOINTS)
+PALM = [0, 5, 9, 13, 17]
+"""Wrist and the index, middle, ring and pinky MCP joints: the rigid palm (MediaPipe order; a list, so that it
+indexes arrays' keypoint axis)."""
 HAND_BREADTH_M = 0.080
 """Adult hand breadth across the metacarpal heads, meters: the mean of the men's (85 mm) and women's (75 mm)
 medians of British adults aged 19-65 (S. Pheasant, Bodyspace: Anthropometry, Ergonomics and the Design of Work,
@@ -195,7 +195,7 @@ def _around_palm(world: np.ndarray, palm: np.ndarray, rays: np.ndarray) -> np.nd
 
 
 def _knuckle_reach(palm: np.ndarray) -> float:
-    """Mean wrist-to-MCP length of palm keypoints (5, 3) in PALM_KEYPOINTS order, meters."""
+    """Mean wrist-to-MCP length of palm keypoints (5, 3) in PALM order, meters."""
     return float(np.linalg.norm(palm[1:] - palm[0], axis=1).mean())
 
 
