@@ -5,13 +5,16 @@ listener task drops the cached record when it hears of it, so a poll after a wri
 message has arrived (well under a millisecond on one host). Two bounds keep that true when messages are lost:
 an entry is served for at most MAX_AGE_S, and nothing is served while the subscription is down (a Redis restart)
 or from before it was last (re)established.
+
+The same messages wake the status event streams (services.gateway.events) that `watch` a plan.
 """
 
 import asyncio
 import logging
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from redis.asyncio import Redis as AsyncRedis
@@ -41,6 +44,7 @@ class RecordCache:
         self._entries: OrderedDict[str, _Entry] = OrderedDict()
         self._invalidated: dict[str, float] = {}  # key -> when its last update message arrived (monotonic)
         self._live_since: float | None = None  # when the current subscription started; None while down
+        self._watchers: dict[str, set[asyncio.Event]] = {}
 
     async def get(self, plan_id: str) -> PlanRecord | None:
         """The record, from the cache when it is fresh, else from Redis (a missing plan is never cached)."""
@@ -69,6 +73,21 @@ class RecordCache:
             entry.document = self.render(record)
         return entry.document
 
+    @contextmanager
+    def watch(self, plan_id: str) -> Iterator[asyncio.Event]:
+        """An event that the plan's update messages set, for as long as the block runs. Clear it before reading the
+        record, so that a write during the read still wakes the next wait."""
+        key = plan_key(plan_id)
+        updated = asyncio.Event()
+        self._watchers.setdefault(key, set()).add(updated)
+        try:
+            yield updated
+        finally:
+            watchers = self._watchers[key]
+            watchers.discard(updated)
+            if not watchers:
+                del self._watchers[key]
+
     def _servable(self, fetched: float, now: float) -> bool:
         return self._live_since is not None and fetched >= self._live_since and now - fetched < MAX_AGE_S
 
@@ -76,6 +95,8 @@ class RecordCache:
         now = time.monotonic()
         self._entries.pop(key, None)
         self._invalidated[key] = now
+        for updated in self._watchers.get(key, ()):
+            updated.set()
         if len(self._invalidated) > MAX_ENTRIES:
             # Marks older than MAX_AGE_S guard no entry that could still be served.
             self._invalidated = {k: t for k, t in self._invalidated.items() if now - t < MAX_AGE_S}

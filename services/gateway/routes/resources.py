@@ -1,10 +1,11 @@
-"""Routes that plans and extractions share: status, cancel, and artifact downloads."""
+"""Routes that plans and extractions share: status, status events, cancel, and artifact downloads."""
 
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request, Response
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, StreamingResponse
 
+from services.gateway import events
 from services.gateway.deps import RecordsDep, RedisDep, StoreDep, load_record
 from services.gateway.views import plan_view
 from shared.errors import Conflict, NotFound
@@ -19,6 +20,8 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 }
 POLL_AFTER_S = "2"
 ARTIFACT_RESPONSES = {**ERRORS, 200: {"content": {"application/octet-stream": {}}}}
+EVENT_RESPONSES = {**ERRORS, 200: {"content": {events.MEDIA_TYPE: {"schema": {"type": "string"}}},
+                                   "description": "`status` events, each a status document (Plan) as JSON"}}
 
 
 def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -45,6 +48,14 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         headers = {"Retry-After": POLL_AFTER_S} if record.status not in TERMINAL else None
         return Response(request.app.state.record_cache.document(record), media_type="application/json",
                         headers=headers)
+
+    @router.get("/{id}/events", response_class=StreamingResponse, responses=EVENT_RESPONSES)
+    async def get_events(request: Request, resource_id: Annotated[str, Path(alias="id")]) -> StreamingResponse:
+        """Server-sent events instead of polling: a `status` event with the status document now and at every
+        change, until the first terminal one ends the stream."""
+        record = await load_record(request, resource_id, what)
+        stream = events.status_events(request, request.app.state.record_cache, record.spec.id)
+        return StreamingResponse(stream, media_type=events.MEDIA_TYPE, headers=events.HEADERS)
 
     @router.post("/{id}/cancel", status_code=202, response_model=Plan, responses=problems(409))
     def cancel(record: dependency, records: RecordsDep, redis: RedisDep) -> Plan:  # type: ignore[valid-type]

@@ -1,0 +1,62 @@
+"""Server-sent events of a plan's (or an extraction's) status: its status document each time it changes.
+
+A stream reads the same record cache as the status route: a write's update message wakes it at once, and it reads
+again every MAX_AGE_S regardless, so that a lost message leaves it no staler than a poll. The first event is the
+current status, so a client that reconnects has missed nothing; the last is the first terminal one, after which
+the stream ends. A comment every KEEPALIVE_S keeps proxies from closing a quiet stream.
+"""
+
+import asyncio
+import logging
+import time
+from collections.abc import AsyncIterator
+from contextlib import suppress
+
+from fastapi import Request
+from redis.exceptions import RedisError
+
+from services.gateway.record_cache import MAX_AGE_S, RecordCache
+from shared.schemas.plan import TERMINAL
+
+log = logging.getLogger("lvp.gateway")
+
+MEDIA_TYPE = "text/event-stream"
+KEEPALIVE_S = 15.0
+RETRY_MS = 2000
+"""How long a client waits before reconnecting after the stream broke (the SSE `retry` field)."""
+HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+
+
+def status_event(document: bytes) -> bytes:
+    """One `status` event; a status document is one line of JSON, so it is one `data` line."""
+    return b"event: status\ndata: " + document + b"\n\n"
+
+
+async def status_events(request: Request, cache: RecordCache, plan_id: str) -> AsyncIterator[bytes]:
+    """The stream's bytes for a plan the caller may read (checked before the stream starts). It ends after a
+    terminal status, when the plan is deleted (retention), or when the client goes away."""
+    yield f"retry: {RETRY_MS}\n\n".encode()
+    sent: bytes | None = None
+    quiet_since = time.monotonic()
+    with cache.watch(plan_id) as updated:
+        while not await request.is_disconnected():
+            updated.clear()
+            try:
+                record = await cache.get(plan_id)
+            except (RedisError, OSError):
+                log.warning("status stream of %s: Redis unavailable, retrying", plan_id)
+                await asyncio.sleep(MAX_AGE_S)
+                continue
+            if record is None:
+                return
+            document = cache.document(record)
+            if document != sent:
+                yield status_event(document)
+                sent, quiet_since = document, time.monotonic()
+                if record.status in TERMINAL:
+                    return
+            elif time.monotonic() - quiet_since >= KEEPALIVE_S:
+                yield b": keep-alive\n\n"
+                quiet_since = time.monotonic()
+            with suppress(TimeoutError):
+                await asyncio.wait_for(updated.wait(), MAX_AGE_S)
