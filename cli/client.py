@@ -3,9 +3,15 @@
 import json
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
+
+TERMINAL = ("succeeded", "failed", "canceled")
+STREAM_READ_S = 60.0
+"""Longest silence on an event stream before reconnecting (the gateway sends a keep-alive every 15 s)."""
+RECONNECT_S = 1.0
 
 
 class ApiError(Exception):
@@ -44,19 +50,32 @@ class Client:
     def cancel(self, plan_id: str) -> dict:
         return self._call("POST", f"/v1/plans/{plan_id}/cancel").json()
 
-    def wait(self, plan_id: str, poll_s: float = 0.5, timeout_s: float = 3600, show: bool = True) -> dict:
-        deadline = time.monotonic() + timeout_s
+    def follow(self, plan_id: str) -> Iterator[dict]:
+        """The plan's status documents from its event stream, as they change, up to the first terminal one. A
+        dropped connection is opened again: the stream starts over with the current status, so nothing is lost."""
+        path = f"/v1/{'extractions' if plan_id.startswith('ex_') else 'plans'}/{plan_id}/events"
+        timeout = httpx.Timeout(self.http.timeout.connect, read=STREAM_READ_S)
         while True:
-            plan = self.plan(plan_id)
+            try:
+                with self.http.stream("GET", path, timeout=timeout) as response:
+                    if response.status_code >= 400:
+                        response.read()
+                        raise ApiError(response)
+                    for plan in status_events(response):
+                        yield plan
+                        if plan["status"] in TERMINAL:
+                            return
+            except httpx.TransportError:
+                time.sleep(RECONNECT_S)
+
+    def wait(self, plan_id: str, show: bool = True) -> dict:
+        """Follow the plan to its end (with a progress bar on stderr when `show`); the final status document."""
+        for plan in self.follow(plan_id):
             if show:
                 _progress_bar(plan)
-            if plan["status"] in ("succeeded", "failed", "canceled"):
-                if show:
-                    sys.stderr.write("\n")
-                return plan
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"plan {plan_id} still {plan['status']} after {timeout_s:.0f} s")
-            time.sleep(poll_s)
+        if show:
+            sys.stderr.write("\n")
+        return plan
 
     def download(self, plan: dict, out: Path) -> list[Path]:
         """Every artifact of the manifest into `out/<plan id>/`, keeping its relative name."""
@@ -69,6 +88,20 @@ class Client:
             target.write_bytes(self._call("GET", f"{plan['links']['self']}/artifacts/{entry['name']}").content)
             written.append(target)
         return written
+
+
+def status_events(response: httpx.Response) -> Iterator[dict]:
+    """The `status` events of a server-sent event stream, parsed, as they arrive (comments and other events are
+    skipped)."""
+    event: dict[str, str] = {}
+    for line in response.iter_lines():
+        if not line:
+            if event.get("event") == "status":
+                yield json.loads(event["data"])
+            event = {}
+        elif not line.startswith(":"):
+            field, _, value = line.partition(":")
+            event[field] = value.removeprefix(" ")
 
 
 def _progress_bar(plan: dict, width: int = 30) -> None:

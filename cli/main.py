@@ -109,7 +109,7 @@ def parser() -> argparse.ArgumentParser:
         sub.add_argument("--seed", type=int)
         sub.add_argument("--steps", type=int)
         sub.add_argument("--history-frames", type=int, choices=[1, 5, 9, 13, 17, 21])
-        sub.add_argument("--wait", action="store_true", help="poll with a progress bar until the plan ends")
+        sub.add_argument("--wait", action="store_true", help="follow the plan with a progress bar until it ends")
         sub.add_argument("--out", help="with --wait: download every artifact into OUT/<plan id>/")
 
     for name, (_, text) in TOOLS.items():

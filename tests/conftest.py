@@ -48,10 +48,10 @@ def settings(redis: Redis, redis_url: str, tmp_path: Path) -> Settings:
 class Gateway:
     """The gateway app served by uvicorn on a free loopback port, in a thread of the test process."""
 
-    def __init__(self, settings: Settings) -> None:
-        self.port = free_port()
+    def __init__(self, settings: Settings, port: int | None = None) -> None:
+        self.port = port or free_port()
         self.server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1", port=self.port,
-                                                    log_level="warning"))
+                                                    log_level="warning", timeout_graceful_shutdown=1))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     @property

@@ -2,13 +2,12 @@
 update message, well before the cache's age bound), the end of the stream at a terminal status or a deleted plan,
 and the status route's errors before any stream starts."""
 
-import json
 import time
-from collections.abc import Iterator
 
 import httpx
 from redis import Redis
 
+from cli.client import status_events
 from services.gateway.record_cache import MAX_AGE_S
 from shared.records import PlanRecords
 from tests.conftest import OTHER_KEY
@@ -16,19 +15,6 @@ from tests.gateway.test_plan_chain import submit
 
 PROMPT_S = MAX_AGE_S / 2
 """A write's event arrives well within this: the update message woke the stream, not its periodic read."""
-
-
-def status_events(response: httpx.Response) -> Iterator[dict]:
-    """The `status` events of an SSE response, parsed, as they arrive; comments and other fields skipped."""
-    event: dict[str, str] = {}
-    for line in response.iter_lines():
-        if not line:
-            if event.get("event") == "status":
-                yield json.loads(event["data"])
-            event = {}
-        elif not line.startswith(":"):
-            field, _, value = line.partition(":")
-            event[field] = value.removeprefix(" ")
 
 
 def test_a_stream_shows_each_write_and_ends_at_the_terminal_status(api: httpx.Client, redis: Redis) -> None:
