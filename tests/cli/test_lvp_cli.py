@@ -28,6 +28,7 @@ def test_plan_wait_downloads_every_artifact(stack: Stack, tmp_path: Path) -> Non
         assert (folder / entry["name"]).stat().st_size == entry["size"]
     assert probe((folder / "video.mp4").read_bytes()).frames == 49 + 44
     assert "100%" in result.stderr  # the progress bar reached the end
+    assert f"watch it at {stack.url}/viewer?plan={folder.name}" in result.stderr
     status = lvp("status", folder.name, url=stack.url)
     assert status.returncode == 0 and json.loads(status.stdout)["status"] == "succeeded"
 
