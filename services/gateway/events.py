@@ -38,15 +38,19 @@ async def status_events(request: Request, cache: RecordCache, plan_id: str) -> A
     yield f"retry: {RETRY_MS}\n\n".encode()
     sent: bytes | None = None
     quiet_since = time.monotonic()
+    redis_down = False
     with cache.watch(plan_id) as updated:
         while not await request.is_disconnected():
             updated.clear()
             try:
                 record = await cache.get(plan_id)
             except (RedisError, OSError):
-                log.warning("status stream of %s: Redis unavailable, retrying", plan_id)
+                if not redis_down:
+                    log.warning("status stream of %s: Redis unavailable, retrying every %.0f s", plan_id, MAX_AGE_S)
+                redis_down = True
                 await asyncio.sleep(MAX_AGE_S)
                 continue
+            redis_down = False
             if record is None:
                 return
             document = cache.document(record)
