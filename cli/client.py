@@ -8,10 +8,15 @@ from pathlib import Path
 
 import httpx
 
-TERMINAL = ("succeeded", "failed", "canceled")
+from shared.schemas.plan import TERMINAL
+
 STREAM_READ_S = 60.0
 """Longest silence on an event stream before reconnecting (the gateway sends a keep-alive every 15 s)."""
-RECONNECT_S = 1.0
+RECONNECT_S = 2.0
+"""Pause before reconnecting: the gateway's advertised SSE `retry`."""
+GIVE_UP_S = 300.0
+"""How long `follow` goes on failing to reach the gateway (connection errors, 502-504) before it gives up."""
+UNAVAILABLE = (502, 503, 504)
 
 
 class ApiError(Exception):
@@ -51,25 +56,37 @@ class Client:
         return self._call("POST", f"/v1/plans/{plan_id}/cancel").json()
 
     def follow(self, plan_id: str) -> Iterator[dict]:
-        """The plan's status documents from its event stream, as they change, up to the first terminal one. A
-        dropped connection is opened again: the stream starts over with the current status, so nothing is lost."""
+        """The plan's status documents from its event stream, as they change, to the end of a finished plan's
+        stream. A dropped
+        connection, or a gateway that is unreachable or answers 502-504 (Redis down, say), is tried again for up to
+        GIVE_UP_S: the stream starts over with the current status, so nothing is lost. Other errors raise ApiError."""
         path = f"/v1/{'extractions' if plan_id.startswith('ex_') else 'plans'}/{plan_id}/events"
         timeout = httpx.Timeout(self.http.timeout.connect, read=STREAM_READ_S)
+        failing_since: float | None = None
+        last: dict | None = None
         while True:
             try:
                 with self.http.stream("GET", path, timeout=timeout) as response:
                     if response.status_code >= 400:
                         response.read()
                         raise ApiError(response)
+                    failing_since = None
                     for plan in status_events(response):
                         yield plan
-                        if plan["status"] in TERMINAL:
-                            return
-            except httpx.TransportError:
-                time.sleep(RECONNECT_S)
+                        last = plan
+                if last is not None and last["status"] in TERMINAL:
+                    return
+            except (httpx.TransportError, ApiError) as error:
+                if isinstance(error, ApiError) and error.status not in UNAVAILABLE:
+                    raise
+                failing_since = failing_since or time.monotonic()
+                if time.monotonic() - failing_since > GIVE_UP_S:
+                    raise
+            time.sleep(RECONNECT_S)
 
     def wait(self, plan_id: str, show: bool = True) -> dict:
         """Follow the plan to its end (with a progress bar on stderr when `show`); the final status document."""
+        plan: dict = {}
         for plan in self.follow(plan_id):
             if show:
                 _progress_bar(plan)
@@ -93,15 +110,19 @@ class Client:
 def status_events(response: httpx.Response) -> Iterator[dict]:
     """The `status` events of a server-sent event stream, parsed, as they arrive (comments and other events are
     skipped)."""
-    event: dict[str, str] = {}
+    name, data = "message", []
     for line in response.iter_lines():
         if not line:
-            if event.get("event") == "status":
-                yield json.loads(event["data"])
-            event = {}
+            if name == "status" and data:
+                yield json.loads("\n".join(data))
+            name, data = "message", []
         elif not line.startswith(":"):
             field, _, value = line.partition(":")
-            event[field] = value.removeprefix(" ")
+            value = value.removeprefix(" ")
+            if field == "event":
+                name = value
+            elif field == "data":
+                data.append(value)
 
 
 def _progress_bar(plan: dict, width: int = 30) -> None:

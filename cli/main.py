@@ -41,7 +41,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run_plan(client: Client, image: Path, instructions: list[str], out: Path | None, options: dict) -> int:
     plan = client.submit(image, instructions, **options)
-    print(f"lvp: plan {plan['id']} queued; watch it at {client.http.base_url.join('/viewer')}?plan={plan['id']}",
+    print(f"lvp: plan {plan['id']} queued; watch it at {str(client.http.base_url).rstrip('/')}/viewer?plan={plan['id']}",
           file=sys.stderr)
     plan = client.wait(plan["id"])
     if out is not None:

@@ -68,7 +68,7 @@ class JobContext:
             update={"status": "running", "progress": 0.0, "started_at": now(), "finished_at": None,
                     "attempts": self.state.attempts + 1, "backend": backend, "error": None}
         )
-        if self.records.set_state(self.plan_id, "running", PHASES[self.job.queue], job=self.state) in (
+        if self.records.set_state(self.plan_id, "running", PHASES[self.job.queue], jobs=[self.state]) in (
             "canceled", "failed", "succeeded"
         ):
             raise JobCanceled(f"plan {self.plan_id} ended before {self.job.name} started")
@@ -90,7 +90,7 @@ class JobContext:
     def succeed(self) -> None:
         self.state = self.state.model_copy(update={"status": "succeeded", "progress": 1.0, "finished_at": now()})
         if self.is_last:
-            self.records.set_state(self.plan_id, "succeeded", "done", job=self.state)
+            self.records.set_state(self.plan_id, "succeeded", "done", jobs=[self.state])
         else:
             self.records.set_job(self.plan_id, self.state)
 
@@ -98,7 +98,7 @@ class JobContext:
         """End the job `canceled` or `failed`; a failure fails the plan with `problem`."""
         self.state = self.state.model_copy(update={"status": status, "finished_at": now(), "error": problem})
         if status == "failed":
-            self.records.set_state(self.plan_id, "failed", self.record.phase, error=problem, job=self.state)
+            self.records.set_state(self.plan_id, "failed", self.record.phase, error=problem, jobs=[self.state])
         else:
             self.records.set_job(self.plan_id, self.state, force=True)
 
@@ -163,4 +163,4 @@ def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any
     problem = Problem(type="/problems/worker-lost", title="Worker lost", status=500, instance=f"/v1/plans/{plan_id}",
                       detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)")
     records.set_state(plan_id, "failed", record.phase, error=problem,
-                      job=state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem}))
+                      jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})])

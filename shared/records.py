@@ -8,6 +8,7 @@ atomic step, so that a reader's cache of records (the gateway's) learns of it.
 """
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -139,13 +140,13 @@ class PlanRecords:
         return self._set(plan_id, {f"job:{job.name}": job.model_dump_json()}, force=force)
 
     def set_state(
-        self, plan_id: str, status: Status, phase: Phase, error: Problem | None = None, job: JobState | None = None
+        self, plan_id: str, status: Status, phase: Phase, error: Problem | None = None, jobs: Iterable[JobState] = ()
     ) -> str | None:
-        """Move the plan to `status`/`phase` (with the job's state in the same write); no-op once it has ended."""
+        """Move the plan to `status`/`phase` (with these jobs' states in the same write); no-op once it has ended."""
         fields = {"status": status, "phase": phase}
         if error is not None:
             fields["error"] = error.model_dump_json(exclude_none=True)
-        if job is not None:
+        for job in jobs:
             fields[f"job:{job.name}"] = job.model_dump_json()
         return self._set(plan_id, fields)
 

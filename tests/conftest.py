@@ -48,9 +48,11 @@ def settings(redis: Redis, redis_url: str, tmp_path: Path) -> Settings:
 class Gateway:
     """The gateway app served by uvicorn on a free loopback port, in a thread of the test process."""
 
-    def __init__(self, settings: Settings, port: int | None = None) -> None:
+    def __init__(self, settings: Settings, port: int | None = None, wait_for_updates: bool = True) -> None:
         self.port = port or free_port()
-        self.server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1", port=self.port,
+        self.wait_for_updates = wait_for_updates
+        self._app = create_app(settings)
+        self.server = uvicorn.Server(uvicorn.Config(self._app, host="127.0.0.1", port=self.port,
                                                     log_level="warning", timeout_graceful_shutdown=1))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
@@ -61,7 +63,8 @@ class Gateway:
     def __enter__(self) -> "Gateway":
         self.thread.start()
         deadline = time.monotonic() + 10
-        while not self.server.started:
+        # Started, and following record updates: a test's first write then reaches the cache by its message.
+        while not (self.server.started and (self._app.state.record_cache.live or not self.wait_for_updates)):
             if time.monotonic() > deadline:
                 raise TimeoutError("gateway did not start")
             time.sleep(0.02)

@@ -156,11 +156,16 @@ def test_redis_restart_mid_plan_loses_nothing(settings: Settings, tmp_path: Path
             running = submit(client, ["pick up the cup", "move it", "put it down"], robot="none")
             queued = submit(client, ["open the drawer"], robot="none")
             streamed: list[str] = []
+            failures: list[BaseException] = []
 
             def follow() -> None:  # one connection, never reopened: the gateway must ride out the restart
-                with httpx.Client(base_url=stack.url, headers=client.headers, timeout=120) as own, \
-                        own.stream("GET", f"/v1/plans/{running['id']}/events") as response:
-                    streamed.extend(plan["status"] for plan in status_events(response))
+                try:
+                    with httpx.Client(base_url=stack.url, headers=client.headers, timeout=120) as own, \
+                            own.stream("GET", f"/v1/plans/{running['id']}/events") as response:
+                        assert response.status_code == 200, response.read()
+                        streamed.extend(plan["status"] for plan in status_events(response))
+                except BaseException as error:  # re-raised in the test's own thread
+                    failures.append(error)
 
             follower = threading.Thread(target=follow)
             follower.start()
@@ -173,6 +178,8 @@ def test_redis_restart_mid_plan_loses_nothing(settings: Settings, tmp_path: Path
                 assert done["status"] == "succeeded", done
                 check_manifest(client, done)
             follower.join(30)
+            if failures:
+                raise failures[0]
             assert streamed and streamed[-1] == "succeeded", streamed
     finally:
         redis_server.stop()

@@ -46,6 +46,11 @@ class RecordCache:
         self._live_since: float | None = None  # when the current subscription started; None while down
         self._watchers: dict[str, set[asyncio.Event]] = {}
 
+    @property
+    def live(self) -> bool:
+        """Whether the update subscription is up (while it is down, nothing is served from the cache)."""
+        return self._live_since is not None
+
     async def get(self, plan_id: str) -> PlanRecord | None:
         """The record, from the cache when it is fresh, else from Redis (a missing plan is never cached)."""
         key = plan_key(plan_id)

@@ -33,7 +33,7 @@ def test_a_workers_write_shows_on_the_next_polls(api: httpx.Client, redis: Redis
     state = records.get(plan["id"]).jobs["planner-1"]
     for progress in (0.25, 0.5, 0.75):
         records.set_state(plan["id"], "running", "planning",
-                          job=state.model_copy(update={"status": "running", "progress": progress}))
+                          jobs=[state.model_copy(update={"status": "running", "progress": progress})])
         poll_until(api, plan["id"], lambda r: r.json()["stages"][0]["progress"] == progress, FRESH_WITHIN_S)
 
 

@@ -52,9 +52,9 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
     @router.get("/{id}/events", response_class=StreamingResponse, responses=EVENT_RESPONSES)
     async def get_events(request: Request, resource_id: Annotated[str, Path(alias="id")]) -> StreamingResponse:
         """Server-sent events instead of polling: a `status` event with the status document now and at every
-        change, until the first terminal one ends the stream."""
+        change, until the plan is terminal and none of its jobs still runs."""
         record = await load_record(request, resource_id, what)
-        stream = events.status_events(request, request.app.state.record_cache, record.spec.id)
+        stream = events.stream_status(request, request.app.state.record_cache, record.spec.id)
         return StreamingResponse(stream, media_type=events.MEDIA_TYPE, headers=events.HEADERS)
 
     @router.post("/{id}/cancel", status_code=202, response_model=Plan, responses=problems(409))
@@ -62,11 +62,11 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         """Cancel: queued jobs never start; a running job stops at its next frame or step."""
         if record.finished:
             raise Conflict(f"{what} {record.spec.id} already {record.status}")
-        records.set_state(record.spec.id, "canceled", record.phase)
+        queued = [s.model_copy(update={"status": "canceled"}) for s in record.jobs.values() if s.status == "queued"]
+        # One write, so that no reader (an event stream ends at the first terminal status) sees the plan canceled
+        # with jobs still queued.
+        records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
         cancel_chain(redis, record.spec)
-        for state in record.jobs.values():
-            if state.status == "queued":
-                records.set_job(record.spec.id, state.model_copy(update={"status": "canceled"}), force=True)
         updated = records.get(record.spec.id)
         assert updated is not None
         return plan_view(updated)
