@@ -57,9 +57,9 @@ class Client:
 
     def follow(self, plan_id: str) -> Iterator[dict]:
         """The plan's status documents from its event stream, as they change, to the end of a finished plan's
-        stream. A dropped
-        connection, or a gateway that is unreachable or answers 502-504 (Redis down, say), is tried again for up to
-        GIVE_UP_S: the stream starts over with the current status, so nothing is lost. Other errors raise ApiError."""
+        stream. A dropped connection, or a gateway that is unreachable or answers 502-504 (Redis down, say), is
+        tried again for up to GIVE_UP_S: the stream starts over with the current status, so nothing is lost. Other
+        errors raise ApiError."""
         path = f"/v1/{'extractions' if plan_id.startswith('ex_') else 'plans'}/{plan_id}/events"
         timeout = httpx.Timeout(self.http.timeout.connect, read=STREAM_READ_S)
         failing_since: float | None = None

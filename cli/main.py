@@ -41,8 +41,8 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run_plan(client: Client, image: Path, instructions: list[str], out: Path | None, options: dict) -> int:
     plan = client.submit(image, instructions, **options)
-    print(f"lvp: plan {plan['id']} queued; watch it at {str(client.http.base_url).rstrip('/')}/viewer?plan={plan['id']}",
-          file=sys.stderr)
+    viewer = f"{str(client.http.base_url).rstrip('/')}/viewer?plan={plan['id']}"
+    print(f"lvp: plan {plan['id']} queued; watch it at {viewer}", file=sys.stderr)
     plan = client.wait(plan["id"])
     if out is not None:
         files = client.download(plan, out)

@@ -63,8 +63,8 @@ def test_true_intrinsics_position_within_3_cm(conditions: dict[str, Condition]) 
 # frame's depth 1.5 cm, default-intrinsics path direction 10 degrees), all for one cause: the depth. MediaPipe's 2D
 # palm on these renders is 1.4% larger than the truth's with the hand open and 4.3% smaller with it closed (a depth
 # 6% too far, ~2.5 cm), while with each frame's exact depth the wrist keypoint gives displacements within 0.6 cm
-# (bench/bench_extractor.py's depth diagnostics). Until a better estimator plugs in, these tests hold the figures reached (bench/bench_extractor.py prints them next to the bounds),
-# so that a change that makes them worse fails.
+# (bench/bench_extractor.py's depth diagnostics). Until a better estimator plugs in, these tests hold the figures
+# reached (the benchmark prints them next to the bounds), so that a change that makes them worse fails.
 def test_true_intrinsics_displacement_from_first_frame_no_worse_than_reached(conditions: dict[str, Condition]) -> None:
     assert np.median(conditions["true"].pooled("displacement_m")) <= 0.04
 

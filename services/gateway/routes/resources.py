@@ -63,8 +63,8 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         if record.finished:
             raise Conflict(f"{what} {record.spec.id} already {record.status}")
         queued = [s.model_copy(update={"status": "canceled"}) for s in record.jobs.values() if s.status == "queued"]
-        # One write, so that no reader (an event stream ends at the first terminal status) sees the plan canceled
-        # with jobs still queued.
+        # One write, so that no reader sees the plan canceled with jobs still queued (an event stream may end at
+        # this very write, once no job of the plan is running).
         records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
         cancel_chain(redis, record.spec)
         updated = records.get(record.spec.id)
