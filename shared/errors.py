@@ -49,10 +49,23 @@ class Overloaded(LVPError):
     status, title, slug = 503, "Service overloaded", "overloaded"
 
 
+class InsufficientStorage(LVPError):
+    """The artifact store's file system is full (or below `LVP_STORE_MIN_FREE_MB`); retrying cannot help."""
+
+    status, title, slug = 507, "Insufficient storage", "insufficient-storage"
+
+
 class JobCanceled(LVPError):
     """Raised inside a job when its plan was canceled; the worker stops the job cleanly."""
 
     status, title, slug = 409, "Canceled", "canceled"
+
+
+class Superseded(LVPError):
+    """Raised inside a job attempt once a newer attempt of the same job started: the older one stops and writes
+    nothing more (see shared.records.Fence)."""
+
+    status, title, slug = 409, "Superseded", "superseded"
 
 
 class StageFailed(LVPError):

@@ -7,11 +7,18 @@ A service's job function is `def job(plan_id: str, job_name: str) -> dict` and h
 
 Cancel and progress are cooperative: the core calls `ctx.progress(f)` between frames or steps, which raises
 JobCanceled once the plan was canceled. Workers never fork, so this is the only way a running job stops.
+
+Effects are exactly once. A job may run twice at the same time: RQ retries a job whose worker stopped heartbeating,
+and a worker that was only paused (overloaded, stopped) goes on running it. So each run is an attempt with its own
+number, taken when it starts (shared.records.Fence); the core writes its outputs through `ctx.put`, and every write
+of an attempt (record or artifact) lands only while it is the job's latest attempt and the plan has not ended. An
+older attempt stops at its next write with Superseded, having written nothing more. A job that already succeeded
+never runs again, and a job starts only once the jobs it depends on have succeeded in the record.
 """
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 from redis import Redis
@@ -19,17 +26,19 @@ from rq import get_current_job
 from rq.job import Job
 from rq.timeouts import JobTimeoutException
 
-from shared.errors import JobCanceled, LVPError
-from shared.records import PlanRecord, PlanRecords, now
+from shared.errors import InsufficientStorage, JobCanceled, LVPError, Superseded
+from shared.queue import rq_job_id
+from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
 from shared.schemas.plan import JobRef, JobState, Phase
 from shared.settings import get_settings
-from shared.store import LocalStore, open_store
+from shared.store import MANIFEST, LocalStore, open_store
 
 log = logging.getLogger("lvp.jobs")
 
 PHASES: dict[str, Phase] = {"planner": "planning", "extractor": "extracting", "executor": "executing"}
 PROGRESS_INTERVAL_S = 0.2
+INPUTS_POLL_S = 0.5
 
 
 def problem_for(error: LVPError, instance: str) -> Problem:
@@ -37,22 +46,27 @@ def problem_for(error: LVPError, instance: str) -> Problem:
                    instance=instance)
 
 
-def publish_artifacts(store: LocalStore, records: PlanRecords, plan_id: str) -> None:
-    """Rewrite the manifest and the record's artifact list after a job wrote its outputs."""
-    manifest = store.write_manifest(plan_id)
-    records.set_artifacts(plan_id, [a.name for a in manifest.artifacts] + ["manifest.json"])
+def publish_artifacts(store: LocalStore, records: PlanRecords, plan_id: str, changed: Collection[str] | None = None,
+                      fence: Fence | None = None) -> None:
+    """Rewrite the manifest and the record's artifact list after files were written (`changed`; None: any).
+    Call it holding the plan's lock."""
+    manifest = store.write_manifest(plan_id, changed)
+    records.set_artifacts(plan_id, [a.name for a in manifest.artifacts] + [MANIFEST], fence=fence)
 
 
 class JobContext:
-    """Handle on one running job of one plan."""
+    """Handle on one attempt of one job of one plan."""
 
-    def __init__(self, records: PlanRecords, store: LocalStore, record: PlanRecord, job: JobRef) -> None:
+    def __init__(self, records: PlanRecords, store: LocalStore, record: PlanRecord, job: JobRef,
+                 depends_on: Collection[str] = ()) -> None:
         self.records = records
         self.store = store
         self.record = record
         self.spec = record.spec
         self.job = job
+        self.depends_on = depends_on
         self.state = record.jobs[job.name]
+        self.fence = Fence(job.name, record.jobs[job.name].attempts)
         self._last_write = 0.0
 
     @property
@@ -63,18 +77,37 @@ class JobContext:
     def is_last(self) -> bool:
         return self.spec.jobs[-1].name == self.job.name
 
-    def start(self, backend: str | None) -> None:
-        self.state = self.state.model_copy(
-            update={"status": "running", "progress": 0.0, "started_at": now(), "finished_at": None,
-                    "attempts": self.state.attempts + 1, "backend": backend, "error": None}
-        )
-        if self.records.set_state(self.plan_id, "running", PHASES[self.job.queue], jobs=[self.state]) in (
-            "canceled", "failed", "succeeded"
-        ):
-            raise JobCanceled(f"plan {self.plan_id} ended before {self.job.name} started")
+    def inputs_ready(self) -> bool:
+        """Wait until the jobs this one depends on have succeeded in the record; False if the plan ends first.
+        Normally they have when RQ starts this job; they have not when an older attempt of one of them ran to
+        its end after a newer attempt took over, which makes RQ start this job early."""
+        while True:
+            record = self.records.get(self.plan_id)
+            if record is None or record.finished:
+                return False
+            if all(record.jobs[name].status == "succeeded" for name in self.depends_on):
+                return True
+            time.sleep(INPUTS_POLL_S)
+
+    def start(self, backend: str | None) -> bool:
+        """Begin a new attempt, which makes every older attempt of this job stale. False (nothing written) when
+        the plan has ended or the job already succeeded."""
+        with self.store.lock(self.plan_id):
+            record = self.records.get(self.plan_id)
+            if record is None or record.finished or record.jobs[self.job.name].status == "succeeded":
+                return False
+            self.fence = Fence(self.job.name, self.records.attempt(self.plan_id, self.job.name) + 1)
+            self.state = record.jobs[self.job.name].model_copy(
+                update={"status": "running", "progress": 0.0, "started_at": now(), "finished_at": None,
+                        "attempts": self.fence.attempt, "backend": backend, "error": None}
+            )
+            self.records.set_state(self.plan_id, "running", PHASES[self.job.queue], jobs=[self.state],
+                                   fence=self.fence, starts=True)
+        return True
 
     def progress(self, fraction: float) -> None:
-        """Report progress in 0..1 (written at most every 0.2 s); raises JobCanceled if the plan was canceled."""
+        """Report progress in 0..1 (written at most every 0.2 s); raises JobCanceled if the plan was canceled and
+        Superseded if a newer attempt started."""
         if self.records.status(self.plan_id) == "canceled":
             raise JobCanceled(f"plan {self.plan_id} was canceled")
         fraction = min(max(fraction, 0.0), 1.0)
@@ -82,25 +115,37 @@ class JobContext:
         if tick - self._last_write >= PROGRESS_INTERVAL_S or fraction >= 1.0:
             self._last_write = tick
             self.state = self.state.model_copy(update={"progress": fraction})
-            self.records.set_job(self.plan_id, self.state)
+            self.records.set_job(self.plan_id, self.state, fence=self.fence)
 
-    def publish_artifacts(self) -> None:
-        publish_artifacts(self.store, self.records, self.plan_id)
+    def put(self, name: str, data: bytes) -> None:
+        """Write output artifact `name` and list it in the manifest and the record, only while this attempt is the
+        job's latest and the plan runs (else Superseded or JobCanceled, and nothing is written)."""
+        with self.store.lock(self.plan_id):
+            if self.records.attempt(self.plan_id, self.job.name) != self.fence.attempt:
+                raise Superseded(f"attempt {self.fence.attempt} of {self.job.name} of plan {self.plan_id} is not "
+                                 "the latest")
+            if self.records.status(self.plan_id) != "running":
+                raise JobCanceled(f"plan {self.plan_id} ended before {self.job.name} wrote {name}")
+            self.store.put(self.plan_id, name, data)
+            publish_artifacts(self.store, self.records, self.plan_id, changed=[name], fence=self.fence)
 
     def succeed(self) -> None:
         self.state = self.state.model_copy(update={"status": "succeeded", "progress": 1.0, "finished_at": now()})
-        if self.is_last:
-            self.records.set_state(self.plan_id, "succeeded", "done", jobs=[self.state])
-        else:
-            self.records.set_job(self.plan_id, self.state)
+        with self.store.lock(self.plan_id):
+            if self.is_last:
+                self.records.set_state(self.plan_id, "succeeded", "done", jobs=[self.state], fence=self.fence)
+            else:
+                self.records.set_job(self.plan_id, self.state, fence=self.fence)
 
     def end(self, status: str, problem: Problem | None = None) -> None:
         """End the job `canceled` or `failed`; a failure fails the plan with `problem`."""
         self.state = self.state.model_copy(update={"status": status, "finished_at": now(), "error": problem})
-        if status == "failed":
-            self.records.set_state(self.plan_id, "failed", self.record.phase, error=problem, jobs=[self.state])
-        else:
-            self.records.set_job(self.plan_id, self.state, force=True)
+        with self.store.lock(self.plan_id):
+            if status == "failed":
+                self.records.set_state(self.plan_id, "failed", self.record.phase, error=problem, jobs=[self.state],
+                                       fence=self.fence)
+            else:
+                self.records.set_job(self.plan_id, self.state, force=True, fence=self.fence)
 
 
 def current_connection() -> Redis:
@@ -111,40 +156,56 @@ def current_connection() -> Redis:
 
 
 def run_job(plan_id: str, job_name: str, core: Callable[[JobContext], None], backend: str | None = None) -> dict:
-    """Run `core` as job `job_name` of plan `plan_id`, keeping the plan record true whatever happens."""
+    """Run `core` as a new attempt of job `job_name` of plan `plan_id`, keeping the plan record true whatever
+    happens."""
     settings = get_settings()
     records = PlanRecords(current_connection())
     record = records.get(plan_id)
     if record is None or record.finished:
         return {"plan_id": plan_id, "job": job_name, "status": "skipped"}
     job = next(j for j in record.spec.jobs if j.name == job_name)
-    ctx = JobContext(records, open_store(settings.store), record, job)
-    instance = f"/v1/plans/{plan_id}"
+    rq_ids = {rq_job_id(plan_id, j): j.name for j in record.spec.jobs}
+    rq_job = get_current_job()
+    depends_on = [rq_ids[i] for i in (rq_job.dependency_ids if rq_job else []) if i in rq_ids]
+    ctx = JobContext(records, open_store(settings.store), record, job, depends_on)
     try:
-        ctx.start(backend)
+        status = _attempt(ctx, core, backend)
+    except Superseded as stale:
+        log.warning("%s; it stops and writes nothing more", stale.detail)
+        status = "superseded"
+    return {"plan_id": plan_id, "job": job_name, "status": status}
+
+
+def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str | None) -> str:
+    """One attempt; returns how it ended. Superseded passes through: a stale attempt writes no ending."""
+    instance = f"/v1/plans/{ctx.plan_id}"
+    try:
+        if not (ctx.inputs_ready() and ctx.start(backend)):
+            return "skipped"
         core(ctx)
-        ctx.publish_artifacts()
         ctx.succeed()
-        return {"plan_id": plan_id, "job": job_name, "status": "succeeded"}
+        return "succeeded"
+    except Superseded:
+        raise
     except JobCanceled:
         ctx.end("canceled")
-        return {"plan_id": plan_id, "job": job_name, "status": "canceled"}
+        return "canceled"
     except LVPError as error:
         ctx.end("failed", problem_for(error, instance))
-        return {"plan_id": plan_id, "job": job_name, "status": "failed"}
+        return "failed"
     except JobTimeoutException:
         limit = get_current_job().timeout  # type: ignore[union-attr]  # run_job runs only inside an RQ job
         ctx.end("failed", Problem(type="/problems/time-limit", title="Time limit exceeded", status=504,
-                                  detail=f"{job_name} exceeded its time limit of {limit} s", instance=instance))
-        return {"plan_id": plan_id, "job": job_name, "status": "failed"}
+                                  detail=f"{ctx.job.name} exceeded its time limit of {limit} s", instance=instance))
+        return "failed"
     except Exception:
-        log.exception("job %s of plan %s crashed", job_name, plan_id)
+        log.exception("job %s of plan %s crashed", ctx.job.name, ctx.plan_id)
         rq_job = get_current_job()
         if rq_job is not None and (rq_job.retries_left or 0) > 0:
-            records.set_job(plan_id, ctx.state.model_copy(update={"status": "queued"}))
+            ctx.records.set_job(ctx.plan_id, ctx.state.model_copy(update={"status": "queued"}), fence=ctx.fence)
         else:
             ctx.end("failed", Problem(type="/problems/internal", title="Internal error", status=500,
-                                      detail=f"{job_name} failed unexpectedly; see the worker's log",
+                                      detail=f"{ctx.job.name} failed unexpectedly; see the worker's log",
                                       instance=instance))
         raise
 
@@ -154,7 +215,7 @@ def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any
     plan_id, job_name = job.args
     records = PlanRecords(connection)
     record = records.get(plan_id)
-    if record is None or record.finished:
+    if record is None or record.finished or record.jobs[job_name].status == "succeeded":
         return
     state = record.jobs[job_name]
     if (job.retries_left or 0) > 0:
@@ -162,5 +223,11 @@ def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any
         return
     problem = Problem(type="/problems/worker-lost", title="Worker lost", status=500, instance=f"/v1/plans/{plan_id}",
                       detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)")
-    records.set_state(plan_id, "failed", record.phase, error=problem,
-                      jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})])
+    store = open_store(get_settings().store)
+    with store.lock(plan_id):
+        try:  # the lost attempt may have died between writing a file and listing it
+            publish_artifacts(store, records, plan_id)
+        except InsufficientStorage:
+            log.warning("plan %s: no space left to rewrite its manifest", plan_id)
+        records.set_state(plan_id, "failed", record.phase, error=problem,
+                          jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})])

@@ -5,6 +5,9 @@ One hash per plan, `lvp:plan:<id>`, so each writer touches only its own fields. 
 one Lua script that refuses to change a plan that already ended, so a late progress update can never turn a
 canceled or failed plan back into a running one. Every write also publishes the plan's id on UPDATES, in the same
 atomic step, so that a reader's cache of records (the gateway's) learns of it.
+
+A job attempt's writes are fenced: field `attempt:<job>` holds the number of the job's latest attempt, the same
+script compares it with the writer's `Fence`, and a write from an older attempt is refused with Superseded.
 """
 
 import json
@@ -15,14 +18,21 @@ from functools import lru_cache
 
 from redis import Redis
 
+from shared.errors import Superseded
 from shared.schemas.common import Problem
 from shared.schemas.plan import TERMINAL, JobState, Phase, PlanSpec, Status
 
+# ARGV: force ('1': write also once the plan ended), fence field ('' for none), the attempt it must hold, the
+# attempt to set it to ('' to leave it), then field/value pairs.
 _GUARDED_HSET = """
 local status = redis.call('HGET', KEYS[1], 'status')
 if not status then return false end
-if status == 'succeeded' or status == 'failed' or status == 'canceled' then return status end
-redis.call('HSET', KEYS[1], unpack(ARGV))
+if ARGV[1] ~= '1' and (status == 'succeeded' or status == 'failed' or status == 'canceled') then return status end
+if ARGV[2] ~= '' then
+  if (redis.call('HGET', KEYS[1], ARGV[2]) or '0') ~= ARGV[3] then return '#superseded' end
+  if ARGV[4] ~= '' then redis.call('HSET', KEYS[1], ARGV[2], ARGV[4]) end
+end
+redis.call('HSET', KEYS[1], unpack(ARGV, 5))
 redis.call('PUBLISH', KEYS[2], KEYS[1])
 return status
 """
@@ -52,6 +62,18 @@ def plan_key(plan_id: str) -> str:
 
 def owner_key(owner: str, kind: str) -> str:
     return f"lvp:owner:{owner}:{kind}"
+
+
+@dataclass(frozen=True)
+class Fence:
+    """Attempt `attempt` (1-based) of job `job`: its writes land only while it is the job's latest attempt."""
+
+    job: str
+    attempt: int
+
+    @property
+    def field(self) -> str:
+        return f"attempt:{self.job}"
 
 
 @dataclass
@@ -122,25 +144,30 @@ class PlanRecords:
         pipe.publish(UPDATES, plan_key(spec.id))
         pipe.execute()
 
-    def _set(self, plan_id: str, fields: dict[str, str], force: bool = False) -> str | None:
-        """Write live-state fields unless the plan has ended (or `force`). Returns the status before the write."""
+    def _set(self, plan_id: str, fields: dict[str, str], force: bool = False, fence: Fence | None = None,
+             starts: bool = False) -> str | None:
+        """Write live-state fields unless the plan has ended (or `force`). With `fence`, only while its attempt is
+        the job's latest (else Superseded); with `starts`, the fence's attempt becomes the latest, if the one before
+        it was. Returns the status before the write (None for a missing plan)."""
         fields = {**fields, "updated_at": now().isoformat()}
-        if force:
-            pipe = self.redis.pipeline()
-            pipe.hget(plan_key(plan_id), "status")
-            pipe.hset(plan_key(plan_id), mapping=fields)
-            pipe.publish(UPDATES, plan_key(plan_id))
-            previous = pipe.execute()[0]
-            return previous.decode() if previous else None
-        args = [x for pair in fields.items() for x in pair]
+        guard = ["", "", ""]
+        if fence is not None:
+            guard = [fence.field, str(fence.attempt - 1 if starts else fence.attempt), str(fence.attempt) if starts
+                     else ""]
+        args = ["1" if force else "0", *guard, *(x for pair in fields.items() for x in pair)]
         result = self._guarded(keys=[plan_key(plan_id), UPDATES], args=args)
-        return result.decode() if isinstance(result, bytes) else None
+        previous = result.decode() if isinstance(result, bytes) else None
+        if previous == "#superseded":
+            assert fence is not None
+            raise Superseded(f"attempt {fence.attempt} of {fence.job} of plan {plan_id} is not the latest")
+        return previous
 
-    def set_job(self, plan_id: str, job: JobState, force: bool = False) -> str | None:
-        return self._set(plan_id, {f"job:{job.name}": job.model_dump_json()}, force=force)
+    def set_job(self, plan_id: str, job: JobState, force: bool = False, fence: Fence | None = None) -> str | None:
+        return self._set(plan_id, {f"job:{job.name}": job.model_dump_json()}, force=force, fence=fence)
 
     def set_state(
-        self, plan_id: str, status: Status, phase: Phase, error: Problem | None = None, jobs: Iterable[JobState] = ()
+        self, plan_id: str, status: Status, phase: Phase, error: Problem | None = None, jobs: Iterable[JobState] = (),
+        fence: Fence | None = None, starts: bool = False,
     ) -> str | None:
         """Move the plan to `status`/`phase` (with these jobs' states in the same write); no-op once it has ended."""
         fields = {"status": status, "phase": phase}
@@ -148,14 +175,20 @@ class PlanRecords:
             fields["error"] = error.model_dump_json(exclude_none=True)
         for job in jobs:
             fields[f"job:{job.name}"] = job.model_dump_json()
-        return self._set(plan_id, fields)
+        return self._set(plan_id, fields, fence=fence, starts=starts)
+
+    def attempt(self, plan_id: str, job: str) -> int:
+        """The number of the job's latest attempt (0 before its first)."""
+        value = self.redis.hget(plan_key(plan_id), Fence(job, 0).field)
+        return int(value) if value else 0
 
     def status(self, plan_id: str) -> str | None:
         value = self.redis.hget(plan_key(plan_id), "status")
         return value.decode() if value else None
 
-    def set_artifacts(self, plan_id: str, names: list[str]) -> None:
-        self._set(plan_id, {"artifacts": json.dumps(names)}, force=True)
+    def set_artifacts(self, plan_id: str, names: list[str], fence: Fence | None = None) -> None:
+        """The names the plan's downloads answer for; a fenced write (a job's) lands only while the plan runs."""
+        self._set(plan_id, {"artifacts": json.dumps(names)}, force=fence is None, fence=fence)
 
     def page(self, owner: str, kind: str, cursor: str | None, limit: int) -> list[str]:
         """Ids of the owner's plans (or extractions) older than `cursor` (all when None), newest first."""

@@ -2,21 +2,30 @@
 
 Writes are atomic (a temp file in the same folder, then rename), so a reader never sees half a file and a re-run
 job overwrites its own outputs in one step. Names are validated before they touch the file system.
+
+Each plan's folder has a lock (`lock`): every write of a job attempt, every attempt's start and every move of the
+plan to a terminal status hold it, so that an attempt's check that it is still the current one (shared.records)
+holds until its write is done.
 """
 
+import fcntl
 import hashlib
 import re
 import shutil
+from collections.abc import Collection, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from shared.errors import InvalidInput, NotFound
-from shared.files import write_atomic
+from shared.files import is_temporary, out_of_space_as_error, write_atomic
 from shared.schemas.manifest import ArtifactEntry, Manifest
 
 PLAN_ID = re.compile(r"^[a-z]{2}_[0-9a-z]{26}$")
 ARTIFACT_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}){0,3}$")
 CONTENT_TYPES = {".json": "application/json", ".mp4": "video/mp4", ".png": "image/png", ".jpg": "image/jpeg"}
 MANIFEST = "manifest.json"
+LOCK = ".lock"
+MIB = 2**20
 
 
 def check_plan_id(plan_id: str) -> str:
@@ -62,24 +71,59 @@ class LocalStore:
         folder = self.root / check_plan_id(plan_id)
         if not folder.is_dir():
             return []
-        return sorted(
-            str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() and not p.name.startswith(".tmp-")
-        )
+        return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
+                      if p.is_file() and not is_temporary(p) and p.name != LOCK)
 
-    def write_manifest(self, plan_id: str) -> Manifest:
-        """Digest every artifact of the plan and store `manifest.json` beside them."""
+    def write_manifest(self, plan_id: str, changed: Collection[str] | None = None) -> Manifest:
+        """Digest the plan's artifacts and store `manifest.json` beside them. With `changed`, the names just
+        written, every other file keeps its entry from the previous manifest (files it does not list, such as one
+        left by a writer killed before it updated the manifest, are digested); without, every file is digested."""
+        known = {} if changed is None else {e.name: e for e in self._manifest_entries(plan_id)}
         entries = []
         for name in self.names(plan_id):
             if name == MANIFEST:
                 continue
-            data = self.get(plan_id, name)
-            entries.append(
-                ArtifactEntry(name=name, size=len(data), sha256=hashlib.sha256(data).hexdigest(),
-                              content_type=content_type(name))
-            )
+            entry = known.get(name)
+            if entry is None or name in (changed or ()):
+                data = self.get(plan_id, name)
+                entry = ArtifactEntry(name=name, size=len(data), sha256=hashlib.sha256(data).hexdigest(),
+                                      content_type=content_type(name))
+            entries.append(entry)
         manifest = Manifest(plan_id=plan_id, artifacts=entries)
         self.put(plan_id, MANIFEST, manifest.model_dump_json(by_alias=True, indent=2).encode())
         return manifest
+
+    def _manifest_entries(self, plan_id: str) -> list[ArtifactEntry]:
+        try:
+            return Manifest.model_validate_json(self.get(plan_id, MANIFEST)).artifacts
+        except NotFound:
+            return []
+
+    @contextmanager
+    def lock(self, plan_id: str) -> Iterator[None]:
+        """Hold the plan's lock (an exclusive flock, released when the block ends or the holder dies)."""
+        folder = self.root / check_plan_id(plan_id)
+        with out_of_space_as_error(folder / LOCK):
+            folder.mkdir(parents=True, exist_ok=True)
+            handle = open(folder / LOCK, "ab")
+        with handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            yield
+
+    def free_bytes(self) -> int:
+        """Free space of the file system that holds the store, bytes (for the caller, not root's reserve)."""
+        folder = self.root
+        while not folder.exists():
+            folder = folder.parent
+        return shutil.disk_usage(folder).free
+
+    @staticmethod
+    def shortage(free_bytes: int, min_free_mb: float) -> str | None:
+        """Why a store with `free_bytes` free is too full to take more work (`LVP_STORE_MIN_FREE_MB`), or None."""
+        if free_bytes >= min_free_mb * MIB:
+            return None
+        return (f"the artifact store has {free_bytes / MIB:.1f} MiB free ({free_bytes} bytes), below "
+                f"LVP_STORE_MIN_FREE_MB={min_free_mb:g}")
 
     def delete_plan(self, plan_id: str) -> None:
         shutil.rmtree(self.root / check_plan_id(plan_id), ignore_errors=True)

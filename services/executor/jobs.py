@@ -4,6 +4,8 @@ Every job reads the hand trajectory from the store and writes the commands docum
 fails for too few reached waypoints, so that the report stays downloadable.
 """
 
+from collections.abc import Callable
+
 from pydantic import ValidationError
 
 from services.executor.errors import ExecutionFailed
@@ -32,27 +34,28 @@ def execute_plan(plan_id: str, job_name: str) -> dict:
 def _execute_plan(ctx: JobContext) -> None:
     options = ctx.spec.options
     ctx.progress(0.05)
-    _run_and_store(ctx.store, ctx.plan_id, "commands.json",
-                   {"robot": options.robot, "calibration": options.calibration})
+    _run_and_store(ctx.store, ctx.plan_id, {"robot": options.robot, "calibration": options.calibration},
+                   lambda data: ctx.put("commands.json", data))
 
 
 def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:
     """RQ job behind POST /v1/plans/{id}/executions: re-plan execution from the plan's trajectory, store it as
-    artifact `name`. Returns {"artifact": name} or {"problem": ...}."""
+    the new artifact `name` (beside the terminal plan's others, which it never changes). Returns
+    {"artifact": name} or {"problem": ...}."""
     store = open_store(get_settings().store)
+    records = PlanRecords(current_connection())
+
+    def put(data: bytes) -> None:
+        with store.lock(plan_id):
+            store.put(plan_id, name, data)
+            publish_artifacts(store, records, plan_id, changed=[name])
+
     try:
-        _run_and_store(store, plan_id, name, fields)
+        _run_and_store(store, plan_id, fields, put)
     except LVPError as error:
         problem = problem_for(error, f"/v1/plans/{plan_id}/executions").model_dump(exclude_none=True)
-        return {"problem": problem, "artifact": _publish(store, plan_id, name)}
-    return {"artifact": _publish(store, plan_id, name)}
-
-
-def _publish(store: LocalStore, plan_id: str, name: str) -> str | None:
-    if not store.exists(plan_id, name):
-        return None
-    publish_artifacts(store, PlanRecords(current_connection()), plan_id)
-    return name
+        return {"problem": problem, "artifact": name if store.exists(plan_id, name) else None}
+    return {"artifact": name}
 
 
 def execute_document(request: dict) -> dict:
@@ -78,12 +81,13 @@ def _request(fields: dict) -> ExecutionRequest:
         raise InvalidInput(f"{'.'.join(str(p) for p in first['loc'])}: {first['msg']}") from None
 
 
-def _run_and_store(store: LocalStore, plan_id: str, name: str, fields: dict) -> RobotCommands:
+def _run_and_store(store: LocalStore, plan_id: str, fields: dict, put: Callable[[bytes], None]) -> RobotCommands:
+    """Execute the plan's trajectory; `put` stores the commands document, also that of a failed execution."""
     trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
     try:
         commands = execute(_request({**fields, "trajectory": trajectory}))
     except ExecutionFailed as error:
-        store.put(plan_id, name, error.commands.model_dump_json(by_alias=True, indent=2).encode())
+        put(error.commands.model_dump_json(by_alias=True, indent=2).encode())
         raise
-    store.put(plan_id, name, commands.model_dump_json(by_alias=True, indent=2).encode())
+    put(commands.model_dump_json(by_alias=True, indent=2).encode())
     return commands

@@ -38,5 +38,5 @@ def _extract(ctx: JobContext) -> None:
     depth = store.get(spec.id, DEPTH) if store.exists(spec.id, DEPTH) else None
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     doc = extractor().extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
-    store.put(spec.id, TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
+    ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
     ctx.progress(1.0)

@@ -61,8 +61,8 @@ def _generate_stage(ctx: JobContext) -> None:
         raise StageFailed(f"backend {backend().name} returned frames of shape {out.frames.shape}")
     folder = f"stages/{k}"
     for name, data in out.artifacts.items():
-        store.put(spec.id, f"{folder}/{name}", data)
-    store.put(spec.id, f"{folder}/video.mp4", encode_mp4(out.frames, FPS))
+        ctx.put(f"{folder}/{name}", data)
+    ctx.put(f"{folder}/video.mp4", encode_mp4(out.frames, FPS))
     h = options.history_frames if k > 1 else 0
     info = StageInfo(
         plan_id=spec.id, stage=k, instruction=spec.instructions[k - 1], backend=backend().name,
@@ -71,9 +71,9 @@ def _generate_stage(ctx: JobContext) -> None:
         width=WIDTH, height=HEIGHT, first_frame=0 if k == 1 else FRAMES_PER_STAGE + (k - 2) * (FRAMES_PER_STAGE - h),
         duration_s=round(time.monotonic() - started, 3), backend_state=out.state,
     )
-    store.put(spec.id, f"{folder}/stage.json", info.model_dump_json(by_alias=True, indent=2).encode())
+    ctx.put(f"{folder}/stage.json", info.model_dump_json(by_alias=True, indent=2).encode())
     ctx.progress(0.95)
-    store.put(spec.id, "video.mp4", encode_mp4(_plan_frames(ctx, k), FPS))
+    ctx.put("video.mp4", encode_mp4(_plan_frames(ctx, k), FPS))
 
 
 def _plan_frames(ctx: JobContext, last_stage: int) -> np.ndarray:

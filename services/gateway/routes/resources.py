@@ -58,14 +58,17 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         return StreamingResponse(stream, media_type=events.MEDIA_TYPE, headers=events.HEADERS)
 
     @router.post("/{id}/cancel", status_code=202, response_model=Plan, responses=problems(409))
-    def cancel(record: dependency, records: RecordsDep, redis: RedisDep) -> Plan:  # type: ignore[valid-type]
+    def cancel(record: dependency, records: RecordsDep, redis: RedisDep,  # type: ignore[valid-type]
+               store: StoreDep) -> Plan:
         """Cancel: queued jobs never start; a running job stops at its next frame or step."""
         if record.finished:
             raise Conflict(f"{what} {record.spec.id} already {record.status}")
         queued = [s.model_copy(update={"status": "canceled"}) for s in record.jobs.values() if s.status == "queued"]
         # One write, so that no reader sees the plan canceled with jobs still queued (an event stream may end at
-        # this very write, once no job of the plan is running).
-        records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
+        # this very write, once no job of the plan is running). Under the plan's lock, like every move to a terminal
+        # status, so that no job's write is halfway when the plan ends.
+        with store.lock(record.spec.id):
+            records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
         cancel_chain(redis, record.spec)
         updated = records.get(record.spec.id)
         assert updated is not None

@@ -1,0 +1,70 @@
+"""Job attempts are fenced (shared.jobs, shared.records): once a newer attempt of a job started, an older one can
+write nothing, neither to the record nor to the store; a succeeded job never runs again; nothing a job writes lands
+once its plan has ended."""
+
+import pytest
+from redis import Redis
+
+from shared.errors import JobCanceled, Superseded
+from shared.ids import new_id
+from shared.jobs import JobContext
+from shared.records import PlanRecords, now
+from shared.schemas.manifest import Manifest
+from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
+from shared.settings import Settings
+from shared.store import LocalStore, open_store
+
+VIDEO = "stages/1/video.mp4"
+
+
+def attempt(records: PlanRecords, store: LocalStore, plan_id: str) -> JobContext:
+    record = records.get(plan_id)
+    assert record is not None
+    return JobContext(records, store, record, record.spec.jobs[0])
+
+
+@pytest.fixture
+def plan(redis: Redis, settings: Settings) -> tuple[PlanRecords, LocalStore, str]:
+    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x"], options=PlanOptions(),
+                    jobs=[JobRef(name="planner-1", queue="planner", func="unused", stage=1)])
+    records, store = PlanRecords(redis), open_store(settings.store)
+    store.put(spec.id, "input.png", b"png")
+    records.create(spec, artifacts=["input.png"])
+    return records, store, spec.id
+
+
+def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[PlanRecords, LocalStore, str]) -> None:
+    records, store, plan_id = plan
+    first = attempt(records, store, plan_id)
+    assert first.start("stub")
+    first.put(VIDEO, b"first")
+    second = attempt(records, store, plan_id)
+    assert second.start("stub") and second.fence.attempt == 2
+    before = records.redis.hgetall(f"lvp:plan:{plan_id}")
+    for write in (lambda: first.progress(0.5), lambda: first.put(VIDEO, b"stale"), first.succeed,
+                  lambda: first.end("failed")):
+        with pytest.raises(Superseded):
+            write()
+    assert records.redis.hgetall(f"lvp:plan:{plan_id}") == before
+    assert store.get(plan_id, VIDEO) == b"first"
+
+    second.put(VIDEO, b"second")
+    second.succeed()
+    record = records.get(plan_id)
+    assert record is not None and record.status == "succeeded" and record.jobs["planner-1"].attempts == 2
+    manifest = Manifest.model_validate_json(store.get(plan_id, "manifest.json"))
+    assert [a.name for a in manifest.artifacts] == ["input.png", VIDEO]
+    assert record.artifacts == ["input.png", VIDEO, "manifest.json"]
+
+
+def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
+        plan: tuple[PlanRecords, LocalStore, str]) -> None:
+    records, store, plan_id = plan
+    only = attempt(records, store, plan_id)
+    assert only.start("stub")
+    only.succeed()
+    assert not attempt(records, store, plan_id).start("stub")
+    with pytest.raises(JobCanceled):
+        only.put("late.json", b"{}")
+    assert not store.exists(plan_id, "late.json")
+    assert records.attempt(plan_id, "planner-1") == 1
