@@ -9,7 +9,7 @@ from redis import Redis
 
 from services.gateway import idempotency
 from services.gateway.views import plan_view
-from shared.errors import Overloaded
+from shared.errors import InsufficientStorage, Overloaded
 from shared.queue import cancel_chain, enqueue_chain
 from shared.records import PlanRecord, PlanRecords
 from shared.schemas.plan import Plan, PlanSpec
@@ -22,15 +22,19 @@ POLL_AFTER_S = "2"
 def _store_and_enqueue(spec: PlanSpec, inputs: dict[str, bytes], settings: Settings, records: PlanRecords,
                        store: LocalStore, redis: Redis) -> PlanRecord:
     """Store the inputs, the record and the job chain; on any failure undo all three."""
+    if shortage := store.shortage(store.free_bytes(), settings.store_min_free_mb):
+        raise InsufficientStorage(f"{shortage}; nothing was stored")
     try:
         for name, data in inputs.items():
             store.put(spec.id, name, data)
         records.create(spec, artifacts=sorted(inputs))
         enqueue_chain(redis, spec, settings)
-    except Exception:
+    except Exception as exc:
         cancel_chain(redis, spec)
         records.delete(spec)
         store.delete_plan(spec.id)
+        if isinstance(exc, InsufficientStorage):
+            raise InsufficientStorage(f"{exc.detail}; nothing was stored") from None
         raise Overloaded("the job queue is unavailable; nothing was stored, try again", retry_after=5) from None
     record = records.get(spec.id)
     assert record is not None

@@ -24,7 +24,7 @@ router = APIRouter(prefix="/v1/extractions", tags=["extractions"])
 
 
 @router.post("", status_code=202, response_model=Plan, openapi_extra=EXTRACTION_REQUEST_BODY,
-             responses=problems(400, 409, 413, 415, 429, 503))
+             responses=problems(400, 409, 413, 415, 429, 503, 507))
 async def create_extraction(request: Request, response: Response, caller: CallerDep, settings: SettingsDep,
                             records: RecordsDep, store: StoreDep, redis: RedisDep) -> Plan:
     """Submit a video (MP4/MOV): answers 202; poll the Location for its trajectory and commands."""

@@ -26,7 +26,7 @@ router = APIRouter(prefix="/v1/plans", tags=["plans"])
 
 
 @router.post("", status_code=202, response_model=Plan, openapi_extra=PLAN_REQUEST_BODY,
-             responses=problems(400, 409, 413, 415, 429, 503))
+             responses=problems(400, 409, 413, 415, 429, 503, 507))
 async def create_plan(request: Request, response: Response, caller: CallerDep, settings: SettingsDep,
                       records: RecordsDep, store: StoreDep, redis: RedisDep) -> Plan:
     """Submit a plan: one image, one instruction per stage. Answers 202; poll the Location.
