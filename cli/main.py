@@ -32,10 +32,8 @@ def _serve(args: argparse.Namespace) -> int:
     with Stack(port=args.port) as stack:
         print(f"lvp: serving on {stack.url} (Ctrl-C stops everything)", file=sys.stderr)
         while not stop.wait(0.5):
-            for name, process in stack.processes.items():
-                if process.poll() is not None:
-                    print(f"lvp: {name} exited with code {process.returncode}; stopping", file=sys.stderr)
-                    return 1
+            if stack.failure is not None:  # a crash loop; the stack restarts any other death itself
+                return 1
     return 0
 
 

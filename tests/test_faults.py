@@ -58,9 +58,10 @@ def fast_heartbeat_stack(settings: Settings, tmp_path: Path) -> Iterator[Stack]:
 
 
 def kill_and_restart(stack: Stack, service: str) -> float:
-    stack.processes[service].send_signal(signal.SIGKILL)
-    stack.processes[service].wait()
-    stack.spawn(service)
+    """SIGKILL the service's process; the stack's supervisor starts it again. Returns when it was killed."""
+    killed = stack.processes[service]
+    killed.send_signal(signal.SIGKILL)
+    killed.wait()
     return time.monotonic()
 
 
