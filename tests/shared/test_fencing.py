@@ -4,15 +4,18 @@ once its plan has ended."""
 
 import pytest
 from redis import Redis
+from rq.job import Job
 
 from shared.errors import JobCanceled, Superseded
 from shared.ids import new_id
 from shared.jobs import JobContext
+from shared.queue import enqueue_chain, queue, rq_job_id
 from shared.records import PlanRecords, now
 from shared.schemas.manifest import Manifest
 from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
 from shared.settings import Settings
 from shared.store import LocalStore, open_store
+from shared.worker import HeartbeatWorker
 
 VIDEO = "stages/1/video.mp4"
 
@@ -68,3 +71,27 @@ def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
         only.put("late.json", b"{}")
     assert not store.exists(plan_id, "late.json")
     assert records.attempt(plan_id, "planner-1") == 1
+
+
+def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two reapers retrying the same abandoned job enqueue it twice; the second delivery must not run it again
+    (the extractor of issue 14 ran a third time beside the executor and rewrote trajectory.json)."""
+    monkeypatch.setenv("LVP_STORE", settings.store)
+    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x"], options=PlanOptions(),
+                    jobs=[JobRef(name="extractor", queue="extractor", func="tests.shared.put_job.run"),
+                          JobRef(name="executor", queue="executor", func="tests.shared.put_job.run")])
+    records, store = PlanRecords(redis), open_store(settings.store)
+    records.create(spec, artifacts=[])
+    enqueue_chain(redis, spec, settings)
+    extractor = queue("extractor", redis)
+    HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer).work(burst=True)
+    before = records.get(spec.id)
+    assert before is not None and before.jobs["extractor"].status == "succeeded"
+    written = (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json"))
+
+    extractor.enqueue_job(Job.fetch(rq_job_id(spec.id, spec.jobs[0]), connection=redis,
+                                    serializer=extractor.serializer))
+    HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer).work(burst=True)
+    after = records.get(spec.id)
+    assert after is not None and after.jobs["extractor"] == before.jobs["extractor"]
+    assert (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json")) == written
