@@ -15,11 +15,11 @@ import httpx
 from redis import Redis
 from rq import Worker
 
-from cli.stack import SERVICES
+from cli.stack import SERVICES, Stack, free_port
 from shared.queue import queue
 from shared.settings import Settings
-from tests.conftest import API_KEY
-from tests.test_faults import heartbeat_stack, wait_for_progress
+from tests.conftest import API_KEY, settings_env
+from tests.test_faults import wait_for_progress
 from tests.test_plans_e2e import submit, wait
 
 
@@ -47,14 +47,16 @@ def snapshot(folder: Path) -> dict[str, tuple[int, str]]:
 
 def test_a_stale_attempt_changes_nothing_after_a_newer_one_finished_the_plan(settings: Settings,
                                                                            tmp_path: Path) -> None:
-    with heartbeat_stack(settings, tmp_path, retries=2) as stack:
+    env = {**settings_env(settings), "LVP_HEARTBEAT_TTL_S": "3", "LVP_JOB_RETRIES": "2"}
+    services = {name: SERVICES[name] for name in ("gateway", "planner", "extractor")}  # robot none: no executor
+    with Stack(env=env, port=free_port(), services=services) as stack:
         second = subprocess.Popen([sys.executable, "-m", SERVICES["extractor"]], env=stack.env)
         try:
             redis = Redis.from_url(stack.env["LVP_REDIS_URL"])
             client = httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30)
             while Worker.count(queue=queue("extractor", redis)) < 2:
                 time.sleep(0.1)
-            plan = submit(client, ["pick up the cup"], robot="franka_panda", seed="4")
+            plan = submit(client, ["pick up the cup"], robot="none")
             wait_for_progress(client, plan["id"], "extractor", at_least=0.1)
             paused = worker_running(redis, "extractor", f"{plan['id']}-extractor")
             os.kill(paused.pid, signal.SIGSTOP)

@@ -68,7 +68,8 @@ def test_lvp_serve_restarts_a_killed_worker_and_its_plan_succeeds(settings: Sett
 
 def test_an_accepted_plan_survives_a_sigkill_of_the_embedded_redis(settings: Settings, tmp_path: Path) -> None:
     env = {**settings_env(settings), "LVP_REDIS_URL": ""}  # unset: the stack embeds its own Redis
-    with Stack(env=env, port=free_port()) as stack:
+    services = {name: SERVICES[name] for name in ("gateway", "planner", "extractor")}  # robot none: no executor
+    with Stack(env=env, port=free_port(), services=services) as stack:
         assert stack.redis is not None and stack.redis.folder == tmp_path / "redis"
         client = httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30)
         plan = wait(client, submit(client, ["pick up the cup"], robot="none")["id"])
