@@ -20,6 +20,7 @@ from types import TracebackType
 
 import httpx
 from redis import Redis
+from redis.exceptions import RedisError
 from rq import Worker
 
 from shared.queue import queue
@@ -72,7 +73,7 @@ class EmbeddedRedis:
                 try:
                     probe.ping()
                     return self.process
-                except Exception:  # not listening yet, or still loading its append-only file
+                except RedisError:  # not listening yet, or still loading its append-only file
                     if self.process.poll() is not None or time.monotonic() > deadline:
                         raise RuntimeError(f"redis-server in {self.folder} did not start "
                                            f"(exit code {self.process.poll()})") from None
@@ -195,7 +196,7 @@ class Stack:
         self._restarts[name].append(tick)
         try:
             restarted = self.redis.start() if name == REDIS and self.redis is not None else self.spawn(name)
-        except Exception as exc:  # it stays dead: the next round schedules another try, with a longer backoff
+        except (OSError, RuntimeError) as exc:  # it stays dead: the next round tries again, with a longer backoff
             say(f"restarting {name} failed: {exc}")
             return
         say(f"{name} restarted (pid {restarted.pid})")

@@ -30,7 +30,7 @@ from shared.errors import InsufficientStorage, JobCanceled, LVPError, Superseded
 from shared.queue import rq_job_id
 from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
-from shared.schemas.plan import JobRef, JobState, Phase
+from shared.schemas.plan import JobRef, Phase
 from shared.settings import get_settings
 from shared.store import MANIFEST, LocalStore, open_store
 

@@ -105,8 +105,8 @@ class LocalStore:
         folder = self.root / check_plan_id(plan_id)
         with out_of_space_as_error(folder / LOCK):
             folder.mkdir(parents=True, exist_ok=True)
-            handle = open(folder / LOCK, "ab")
-        with handle:
+            (folder / LOCK).touch()
+        with open(folder / LOCK, "rb") as handle:
             fcntl.flock(handle, fcntl.LOCK_EX)
             yield
 
