@@ -3,13 +3,14 @@
 Writes are atomic (a temp file in the same folder, then rename), so a reader never sees half a file and a re-run
 job overwrites its own outputs in one step. Names are validated before they touch the file system.
 
-Each plan's folder has a lock (`lock`): every write of a job attempt, every attempt's start and every move of the
+Each plan's folder is a lock (`lock`): every write of a job attempt, every attempt's start and every move of the
 plan to a terminal status hold it, so that an attempt's check that it is still the current one (shared.records)
 holds until its write is done.
 """
 
 import fcntl
 import hashlib
+import os
 import re
 import shutil
 from collections.abc import Collection, Iterator
@@ -24,7 +25,6 @@ PLAN_ID = re.compile(r"^[a-z]{2}_[0-9a-z]{26}$")
 ARTIFACT_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}){0,3}$")
 CONTENT_TYPES = {".json": "application/json", ".mp4": "video/mp4", ".png": "image/png", ".jpg": "image/jpeg"}
 MANIFEST = "manifest.json"
-LOCK = ".lock"
 MIB = 2**20
 
 
@@ -72,7 +72,7 @@ class LocalStore:
         if not folder.is_dir():
             return []
         return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
-                      if p.is_file() and not is_temporary(p) and p.name != LOCK)
+                      if p.is_file() and not is_temporary(p))
 
     def write_manifest(self, plan_id: str, changed: Collection[str] | None = None) -> Manifest:
         """Digest the plan's artifacts and store `manifest.json` beside them. With `changed`, the names just
@@ -101,14 +101,17 @@ class LocalStore:
 
     @contextmanager
     def lock(self, plan_id: str) -> Iterator[None]:
-        """Hold the plan's lock (an exclusive flock, released when the block ends or the holder dies)."""
+        """Hold the plan's lock: an exclusive flock on its folder, released when the block ends or the holder
+        dies. The folder itself, so that taking the lock writes nothing (it must work on a full disk too)."""
         folder = self.root / check_plan_id(plan_id)
-        with out_of_space_as_error(folder / LOCK):
+        with out_of_space_as_error(folder):
             folder.mkdir(parents=True, exist_ok=True)
-            (folder / LOCK).touch()
-        with open(folder / LOCK, "rb") as handle:
-            fcntl.flock(handle, fcntl.LOCK_EX)
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
             yield
+        finally:
+            os.close(fd)
 
     def free_bytes(self) -> int:
         """Free space of the file system that holds the store, bytes (for the caller, not root's reserve)."""

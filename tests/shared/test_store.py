@@ -24,7 +24,7 @@ def test_a_writer_killed_mid_write_leaves_nothing_the_manifest_trips_on(tmp_path
     folder = tmp_path / "store" / plan_id
     writer = subprocess.Popen([sys.executable, "-c", WRITER, str(store.root), plan_id, str(256 * 2**20)])
     deadline = time.monotonic() + 60
-    while not (leftovers := [p for p in folder.iterdir() if p.name not in ("input.png", ".lock")]):
+    while not (leftovers := [p for p in folder.iterdir() if p.name != "input.png"]):
         assert writer.poll() is None and time.monotonic() < deadline, "the writer ended before it was killed"
     writer.send_signal(signal.SIGKILL)
     writer.wait()
