@@ -8,6 +8,10 @@ whole time limit passed. `HeartbeatWorker` keeps the running job's registry entr
 `LVP_HEARTBEAT_TTL_S` at a time; and every worker reaps its queue's started-job registry as often, so a job whose
 worker died is retried (or failed, once out of retries) within about twice that TTL, by any surviving or
 restarted worker.
+
+Every cleanup of a queue's registries, the reaper's and RQ's own periodic one, holds one Redis lock per queue:
+two cleanups of one abandoned job would each retry it, enqueuing it twice (a freshly restarted worker runs both at
+once), and the job would run twice. Its attempts are fenced anyway (shared.jobs); the lock saves the wasted run.
 """
 
 import logging
@@ -15,6 +19,8 @@ import threading
 import time
 from collections.abc import Callable
 
+from redis.exceptions import LockError
+from redis.lock import Lock
 from rq import SimpleWorker
 from rq.executions import Execution
 from rq.intermediate_queue import IntermediateQueue
@@ -28,6 +34,7 @@ from shared.queue import connect, queue
 from shared.settings import get_settings
 
 log = logging.getLogger("lvp.worker")
+REAP_LOCK_TIMEOUT_S = 30
 
 
 class HeartbeatWorker(SimpleWorker):
@@ -35,6 +42,19 @@ class HeartbeatWorker(SimpleWorker):
 
     def get_heartbeat_ttl(self, job: Job, working_time: float = 0.0) -> int:
         return self.heartbeat_ttl_s
+
+    def reaping(self) -> Lock:
+        """The lock of every cleanup of this worker's queues; it expires by itself should its holder die."""
+        return self.connection.lock(f"lvp:reaping:{','.join(self.queue_names())}", timeout=REAP_LOCK_TIMEOUT_S,
+                                    blocking_timeout=REAP_LOCK_TIMEOUT_S)
+
+    def clean_registries(self) -> None:
+        """RQ's periodic maintenance, under the reaper's lock."""
+        try:
+            with self.reaping():
+                super().clean_registries()
+        except LockError:  # another cleanup held it all along, or it expired under us: the next round catches up
+            log.warning("cleaning the registries of %s skipped: lock not held", self.queue_names())
 
     def execute_job(self, job: Job, queue: Queue) -> None:
         execution = self.prepare_execution(job)
@@ -60,14 +80,15 @@ def _reap(worker: HeartbeatWorker, interval_s: float) -> None:
     """Retry or fail the jobs whose worker stopped heartbeating, and the jobs a worker took from the queue but died
     before starting (RQ's intermediate queue; those wait a minute there first)."""
     while True:
-        for q in worker.queues:
-            try:
-                # The failure callback of a job abandoned for good runs here, off the main thread: its time limit
-                # must not use SIGALRM.
-                StartedJobRegistry(queue=q, death_penalty_class=TimerDeathPenalty).cleanup()
-                IntermediateQueue(q.key, connection=q.connection).cleanup(worker, q)
-            except Exception:  # Redis briefly away: the next round catches up
-                log.warning("reaping %s failed", q.name, exc_info=True)
+        try:
+            with worker.reaping():
+                for q in worker.queues:
+                    # The failure callback of a job abandoned for good runs here, off the main thread: its time
+                    # limit must not use SIGALRM.
+                    StartedJobRegistry(queue=q, death_penalty_class=TimerDeathPenalty).cleanup()
+                    IntermediateQueue(q.key, connection=q.connection).cleanup(worker, q)
+        except Exception:  # Redis briefly away, or the lock not held: the next round catches up
+            log.warning("reaping %s failed", worker.queue_names(), exc_info=True)
         time.sleep(interval_s)
 
 
