@@ -76,17 +76,21 @@ class HeartbeatWorker(SimpleWorker):
                 log.warning("heartbeat for job %s failed", job.id, exc_info=True)
 
 
-def _reap(worker: HeartbeatWorker, interval_s: float) -> None:
+def reap(worker: HeartbeatWorker) -> None:
     """Retry or fail the jobs whose worker stopped heartbeating, and the jobs a worker took from the queue but died
     before starting (RQ's intermediate queue; those wait a minute there first)."""
+    with worker.reaping():
+        for q in worker.queues:
+            # The failure callback of a job abandoned for good runs here, off the main thread: its time limit must
+            # not use SIGALRM.
+            StartedJobRegistry(queue=q, death_penalty_class=TimerDeathPenalty).cleanup()
+            IntermediateQueue(q.key, connection=q.connection).cleanup(worker, q)
+
+
+def _reap_forever(worker: HeartbeatWorker, interval_s: float) -> None:
     while True:
         try:
-            with worker.reaping():
-                for q in worker.queues:
-                    # The failure callback of a job abandoned for good runs here, off the main thread: its time
-                    # limit must not use SIGALRM.
-                    StartedJobRegistry(queue=q, death_penalty_class=TimerDeathPenalty).cleanup()
-                    IntermediateQueue(q.key, connection=q.connection).cleanup(worker, q)
+            reap(worker)
         except Exception:  # Redis briefly away, or the lock not held: the next round catches up
             log.warning("reaping %s failed", worker.queue_names(), exc_info=True)
         time.sleep(interval_s)
@@ -100,5 +104,5 @@ def run_worker(queue_name: str, setup: Callable[[], None]) -> None:
     queues = [queue(queue_name, redis)]
     HeartbeatWorker.heartbeat_ttl_s = settings.heartbeat_ttl_s
     worker = HeartbeatWorker(queues, connection=redis, serializer=queues[0].serializer)
-    threading.Thread(target=_reap, args=(worker, settings.heartbeat_ttl_s / 3), daemon=True).start()
+    threading.Thread(target=_reap_forever, args=(worker, settings.heartbeat_ttl_s / 3), daemon=True).start()
     worker.work(with_scheduler=False, logging_level="WARNING")
