@@ -13,7 +13,7 @@ from shared.queue import enqueue_chain, queue, rq_job_id
 from shared.records import PlanRecords, now
 from shared.schemas.manifest import Manifest
 from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
-from shared.settings import Settings
+from shared.settings import Settings, get_settings
 from shared.store import LocalStore, open_store
 from shared.worker import HeartbeatWorker
 
@@ -73,10 +73,13 @@ def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
     assert records.attempt(plan_id, "planner-1") == 1
 
 
-def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch,
+                                         request: pytest.FixtureRequest) -> None:
     """Two reapers retrying the same abandoned job enqueue it twice; the second delivery must not run it again
     (the extractor of issue 14 ran a third time beside the executor and rewrote trajectory.json)."""
-    monkeypatch.setenv("LVP_STORE", settings.store)
+    monkeypatch.setenv("LVP_STORE", settings.store)  # where the job, run in this process, writes
+    get_settings.cache_clear()
+    request.addfinalizer(get_settings.cache_clear)
     spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x"], options=PlanOptions(),
                     jobs=[JobRef(name="extractor", queue="extractor", func="tests.shared.put_job.run"),
                           JobRef(name="executor", queue="executor", func="tests.shared.put_job.run")])
