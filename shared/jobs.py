@@ -122,8 +122,7 @@ class JobContext:
         job's latest and the plan runs (else Superseded or JobCanceled, and nothing is written)."""
         with self.store.lock(self.plan_id):
             if self.records.attempt(self.plan_id, self.job.name) != self.fence.attempt:
-                raise Superseded(f"attempt {self.fence.attempt} of {self.job.name} of plan {self.plan_id} is not "
-                                 "the latest")
+                raise self.fence.stale(self.plan_id)
             if self.records.status(self.plan_id) != "running":
                 raise JobCanceled(f"plan {self.plan_id} ended before {self.job.name} wrote {name}")
             self.store.put(self.plan_id, name, data)

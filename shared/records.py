@@ -75,6 +75,9 @@ class Fence:
     def field(self) -> str:
         return f"attempt:{self.job}"
 
+    def stale(self, plan_id: str) -> Superseded:
+        return Superseded(f"attempt {self.attempt} of {self.job} of plan {plan_id} is not the latest")
+
 
 @dataclass
 class PlanRecord:
@@ -159,7 +162,7 @@ class PlanRecords:
         previous = result.decode() if isinstance(result, bytes) else None
         if previous == "#superseded":
             assert fence is not None
-            raise Superseded(f"attempt {fence.attempt} of {fence.job} of plan {plan_id} is not the latest")
+            raise fence.stale(plan_id)
         return previous
 
     def set_job(self, plan_id: str, job: JobState, force: bool = False, fence: Fence | None = None) -> str | None:

@@ -25,6 +25,11 @@ def abandoned_job(redis: Redis) -> str:
     return job.id
 
 
+def reap_together(worker: HeartbeatWorker, start: threading.Barrier) -> None:
+    start.wait()
+    reap(worker)
+
+
 def test_an_abandoned_job_is_retried_once_by_concurrent_reapers(redis: Redis) -> None:
     for _ in range(5):  # without the lock, all five rounds came out right about once in 3000 tries
         redis.flushdb()
@@ -33,11 +38,7 @@ def test_an_abandoned_job_is_retried_once_by_concurrent_reapers(redis: Redis) ->
         workers = [HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer) for _ in "ab"]
         start = threading.Barrier(len(workers))
 
-        def run(worker: HeartbeatWorker) -> None:
-            start.wait()
-            reap(worker)
-
-        threads = [threading.Thread(target=run, args=(w,)) for w in workers]
+        threads = [threading.Thread(target=reap_together, args=(w, start)) for w in workers]
         for thread in threads:
             thread.start()
         for thread in threads:
