@@ -1,8 +1,9 @@
 """GPU benchmark of the lvp planner backend: the full Wan 2.1 I2V 14B config with random weights in bfloat16, one
 49-frame stage at 480 x 832 (13 x 60 x 104 latents, 20,280 tokens), driven through the backend's own sampler.
 
-Prints, for the three guidance passes (w_text 2.0, w_hist 1.5) run in turn and batched into one forward:
-seconds per denoising step, peak GPU memory, and model FLOP utilisation = analytic FLOPs per step (3 forwards,
+Prints, for the three guidance passes (w_text 2.0, w_hist 1.5) run in turn and batched into one forward, at
+`samples` 1 and 4 (best-of-N candidates as a batch dimension of the latents): seconds per denoising step and per
+candidate, peak GPU memory, and model FLOP utilisation = analytic FLOPs per step (3 forwards per candidate,
 counted in services/planner/backends/lvp/flops.py, checked against torch's FlopCounterMode in the tests) /
 (seconds per step x the card's dense bf16 peak). Target: MFU >= 45%.
 
@@ -36,6 +37,7 @@ from services.planner.backends.lvp.sampler import (  # noqa: E402
     Conditioning,
     DiffusionForcingSampler,
     Guidance,
+    HistoryNoise,
     initial_latents,
     new_scheduler,
     set_timesteps,
@@ -46,6 +48,9 @@ PEAK_TFLOPS = {"H100 PCIe": 756.0, "H100 NVL": 835.0, "H100": 989.4, "H200": 989
                "A100": 312.0, "L40S": 362.1, "B200": 2250.0}
 GUIDANCE = Guidance(text=2.0, history=1.5)
 PASSES = 3
+MODES = (("3 passes in turn", False, 1), ("3 passes batched", True, 1), ("samples 4, in turn", False, 4),
+         ("samples 4, batched", True, 4))
+"""(label, guidance passes batched, candidates per forward)."""
 SMOKE_TRANSFORMER = {"patch_size": [1, 2, 2], "num_attention_heads": 2, "attention_head_dim": 8, "in_channels": 36,
                      "out_channels": 16, "text_dim": 32, "freq_dim": 16, "ffn_dim": 32, "num_layers": 2,
                      "image_dim": 24, "added_kv_proj_dim": 16, "cross_attn_norm": True,
@@ -105,8 +110,9 @@ def build_transformer(setup: Setup) -> WanTransformer3DModel:
     return model.eval().requires_grad_(False)
 
 
-def conditioning(setup: Setup, latent_height: int, latent_width: int) -> Conditioning:
-    """Random embeddings of the real sizes and a one-frame clean history, as stage 1 has."""
+def conditioning(setup: Setup, latent_height: int, latent_width: int, candidates: int) -> Conditioning:
+    """Random embeddings of the real sizes and a one-frame clean history, as stage 1 has; `candidates` history
+    noise generators."""
     config = setup.transformer_config
     height, width = latent_height, latent_width
     def draw(*shape: int, dtype: torch.dtype = setup.dtype) -> torch.Tensor:
@@ -114,17 +120,18 @@ def conditioning(setup: Setup, latent_height: int, latent_width: int) -> Conditi
     return Conditioning(text=draw(1, 512, config["text_dim"]), empty_text=draw(1, 512, config["text_dim"]),
                         image=draw(1, 257, config["image_dim"]),
                         context=draw(1, 16, 1, height, width, dtype=torch.float32),
-                        history_noise=draw(1, 16, 1, height, width, dtype=torch.float32))
+                        history_noise=HistoryNoise([torch.Generator().manual_seed(i) for i in range(candidates)]))
 
 
 def seconds_per_step(sampler: DiffusionForcingSampler, cond: Conditioning, latent_frames: int,
                      steps: int, device: torch.device) -> float:
-    """One warm-up step, then the mean over `steps` steps of the real loop (passes + scheduler step)."""
-    generator = torch.Generator().manual_seed(0)
+    """One warm-up step, then the mean over `steps` steps of the real loop (passes + scheduler step), for as many
+    candidates as `cond` has history-noise generators."""
     def run(count: int) -> None:
         scheduler = new_scheduler()
         set_timesteps(scheduler, count, device)
-        latents, _ = initial_latents(cond.context, latent_frames, generator)
+        generators = [torch.Generator().manual_seed(i) for i in range(len(cond.history_noise.generators))]
+        latents = initial_latents(cond.context, latent_frames, generators)
         sampler.sample(latents, cond, GUIDANCE, scheduler, lambda _: None)
     run(1)
     return timed(device, lambda: run(steps)) / steps
@@ -186,18 +193,21 @@ def main(argv: list[str] | None = None) -> int:
     model = build_transformer(setup)
     parameters = sum(parameter.numel() for parameter in model.parameters())
     print(f"transformer: {parameters:,} parameters")
-    cond = conditioning(setup, *latent_size[1:])
     results: dict[str, float] = {}
-    for label, batched in (("3 passes in turn", False), ("3 passes batched", True)):
+    for label, batched, candidates in MODES:
+        cond = conditioning(setup, *latent_size[1:], candidates)
         measured = measure_mode(model, cond, latent_size[0], batched, args.measure_steps, setup.device)
         if measured is None:
             print(f"{label:18s}: out of memory")
             continue
         seconds, memory = measured
-        results[label] = seconds
-        utilisation = f"{100 * flops_per_step / (seconds * peak):.1f}%" if peak else "n/a (unknown peak)"
+        if candidates == 1:
+            results[label] = seconds
+        flops = candidates * flops_per_step
+        utilisation = f"{100 * flops / (seconds * peak):.1f}%" if peak else "n/a (unknown peak)"
         memory_text = f"{memory:.1f} GiB" if memory is not None else "n/a"
-        print(f"{label:18s}: {seconds:.3f} s/step, peak memory {memory_text}, MFU {utilisation} (target >= 45%)")
+        print(f"{label:18s}: {seconds:.3f} s/step, {seconds / candidates:.3f} s/step per candidate, "
+              f"peak memory {memory_text}, MFU {utilisation} (target >= 45%)")
     del model
     if not results:
         return 1

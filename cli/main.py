@@ -62,7 +62,8 @@ def _demo(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     settings = get_settings()
     client = Client(args.url or settings.url, args.key or settings.api_key)
-    options = {"robot": args.robot, "seed": args.seed, "steps": args.steps, "history_frames": args.history_frames}
+    options = {"robot": args.robot, "seed": args.seed, "steps": args.steps, "history_frames": args.history_frames,
+               "samples": args.samples}
     if not args.wait:
         plan = client.submit(Path(args.image), args.instruction, **options)
         print(json.dumps(plan, indent=2))
@@ -110,6 +111,8 @@ def parser() -> argparse.ArgumentParser:
         sub.add_argument("--seed", type=int)
         sub.add_argument("--steps", type=int)
         sub.add_argument("--history-frames", type=int, choices=[1, 5, 9, 13, 17, 21])
+        sub.add_argument("--samples", type=int, choices=range(1, 9), metavar="1..8",
+                         help="candidates per stage (best-of-N): each is scored, the best continues the plan")
         sub.add_argument("--wait", action="store_true", help="follow the plan with a progress bar until it ends")
         sub.add_argument("--out", help="with --wait: download every artifact into OUT/<plan id>/")
 

@@ -21,6 +21,9 @@ QUEUES = ("planner", "extractor", "executor")
 PLANNER_JOB = "services.planner.jobs.run_stage"
 EXTRACTOR_JOB = "services.extractor.jobs.extract_plan"
 EXECUTOR_JOB = "services.executor.jobs.execute_plan"
+CANDIDATE_EXTRACTOR_JOB = "services.extractor.jobs.extract_candidate"
+CANDIDATE_EXECUTOR_JOB = "services.executor.jobs.execute_candidate"
+SELECT_JOB = "shared.selection.select_stage"
 
 
 def _url(settings: Settings) -> str:
@@ -59,11 +62,31 @@ def extraction_chain(robot: str) -> list[JobRef]:
     return jobs
 
 
-def plan_chain(num_stages: int, robot: str) -> list[JobRef]:
-    """The jobs of a plan, in dependency order: planner stage 1 -> ... -> stage n -> extractor -> executor."""
-    stages = [JobRef(name=f"planner-{k}", queue="planner", func=PLANNER_JOB, stage=k, weight=1.0)
-              for k in range(1, num_stages + 1)]
-    return stages + extraction_chain(robot)
+def candidate_jobs(stage: int, samples: int, robot: str) -> list[JobRef]:
+    """A best-of-N stage's candidate jobs: extractor-<k>-<i> (then executor-<k>-<i> unless the robot is `none`)
+    for every candidate, all waiting for planner-<k> only, so that several workers share them; then select-<k>,
+    waiting for all of them."""
+    jobs: list[JobRef] = []
+    for i in range(1, samples + 1):
+        jobs.append(JobRef(name=f"extractor-{stage}-{i}", queue="extractor", func=CANDIDATE_EXTRACTOR_JOB,
+                           stage=stage, candidate=i, weight=0.2, depends_on=[f"planner-{stage}"]))
+        if robot != "none":
+            jobs.append(JobRef(name=f"executor-{stage}-{i}", queue="executor", func=CANDIDATE_EXECUTOR_JOB,
+                               stage=stage, candidate=i, weight=0.03, depends_on=[f"extractor-{stage}-{i}"]))
+    last = [job.name for job in jobs if job.name.startswith("executor-" if robot != "none" else "extractor-")]
+    return jobs + [JobRef(name=f"select-{stage}", queue="extractor", func=SELECT_JOB, stage=stage, weight=0.02,
+                          depends_on=last)]
+
+
+def plan_chain(num_stages: int, robot: str, samples: int = 1) -> list[JobRef]:
+    """The jobs of a plan, in dependency order: planner stage 1 -> ... -> stage n -> extractor -> executor; with
+    `samples` > 1 each stage's candidate jobs and select job come between it and the next stage."""
+    jobs: list[JobRef] = []
+    for k in range(1, num_stages + 1):
+        jobs.append(JobRef(name=f"planner-{k}", queue="planner", func=PLANNER_JOB, stage=k, weight=1.0))
+        if samples > 1:
+            jobs += candidate_jobs(k, samples, robot)
+    return jobs + extraction_chain(robot)
 
 
 def rq_job_id(plan_id: str, job: JobRef) -> str:
@@ -71,15 +94,17 @@ def rq_job_id(plan_id: str, job: JobRef) -> str:
 
 
 def enqueue_chain(redis: Redis, spec: PlanSpec, settings: Settings) -> None:
-    """Enqueue every job of the plan at once, each depending on the one before it."""
-    previous: str | None = None
+    """Enqueue every job of the plan at once, each depending on the jobs it names, else on the one before it."""
+    previous: list[str] = []
+    by_name = {job.name: job for job in spec.jobs}
     for job in spec.jobs:
+        depends_on = previous if job.depends_on is None else [rq_job_id(spec.id, by_name[n]) for n in job.depends_on]
         timeout = settings.stage_timeout_s if job.queue == "planner" else settings.job_timeout_s
         queue(job.queue, redis).enqueue_call(
             job.func,
             args=(spec.id, job.name),
             job_id=rq_job_id(spec.id, job),
-            depends_on=previous,
+            depends_on=depends_on or None,
             timeout=timeout,
             result_ttl=settings.result_ttl_s,
             failure_ttl=settings.failed_ttl_s,
@@ -87,7 +112,7 @@ def enqueue_chain(redis: Redis, spec: PlanSpec, settings: Settings) -> None:
             on_failure=Callback("shared.jobs.on_job_failure"),
             description=f"{spec.id} {job.name}",
         )
-        previous = rq_job_id(spec.id, job)
+        previous = [rq_job_id(spec.id, job)]
 
 
 def cancel_chain(redis: Redis, spec: PlanSpec) -> None:

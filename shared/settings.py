@@ -30,6 +30,10 @@ class Settings(BaseSettings):
     planner_batch_guidance: bool = Field(
         False, description="Run the lvp guidance passes as one batched forward (faster, ~3x activation memory)."
     )
+    planner_max_batch: int = Field(
+        4, ge=1, description="Most candidates of a stage (best-of-N `samples`) the lvp backend denoises in one "
+        "batched forward; more run in further chunks."
+    )
     planner_offload_encoders: bool = Field(
         False, description="Keep the lvp text and image encoders in CPU memory between encodings (~12 GB less GPU)."
     )

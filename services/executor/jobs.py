@@ -8,12 +8,13 @@ from pydantic import ValidationError
 
 from services.executor.errors import ExecutionFailed
 from services.executor.execute import execute, warm_up
-from shared.errors import InvalidInput, LVPError
+from shared.errors import InvalidInput, LVPError, StageFailed
 from shared.jobs import JobContext, current_connection, problem_for, publish_artifacts, run_job
 from shared.records import PlanRecords
 from shared.schemas.commands import ExecutionRequest, RobotCommands
 from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
+from shared.stages import PROBLEM, candidate_folder
 from shared.store import LocalStore, open_store
 
 BACKEND = "pinocchio"
@@ -34,6 +35,28 @@ def _execute_plan(ctx: JobContext) -> None:
     ctx.progress(0.05)
     _run_and_store(ctx.store, ctx.plan_id, "commands.json",
                    {"robot": options.robot, "calibration": options.calibration})
+
+
+def execute_candidate(plan_id: str, job_name: str) -> dict:
+    """RQ job: commands for candidate `job.candidate` of stage `job.stage` (executor-<k>-<i>). Nothing to do when
+    its extraction found no hand; too few reached waypoints keep their commands (the score reads them)."""
+    return run_job(plan_id, job_name, _execute_candidate, backend=BACKEND)
+
+
+def _execute_candidate(ctx: JobContext) -> None:
+    assert ctx.job.stage is not None and ctx.job.candidate is not None
+    folder = candidate_folder(ctx.job.stage, ctx.job.candidate)
+    if not ctx.store.exists(ctx.plan_id, f"{folder}/trajectory.json"):
+        return
+    options = ctx.spec.options
+    try:
+        _run_and_store(ctx.store, ctx.plan_id, f"{folder}/commands.json",
+                       {"robot": options.robot, "calibration": options.calibration}, folder)
+    except ExecutionFailed:
+        return
+    except StageFailed as error:
+        problem = problem_for(error, f"/v1/plans/{ctx.plan_id}/artifacts/{folder}/commands.json")
+        ctx.store.put(ctx.plan_id, f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())
 
 
 def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:
@@ -78,8 +101,9 @@ def _request(fields: dict) -> ExecutionRequest:
         raise InvalidInput(f"{'.'.join(str(p) for p in first['loc'])}: {first['msg']}") from None
 
 
-def _run_and_store(store: LocalStore, plan_id: str, name: str, fields: dict) -> RobotCommands:
-    trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
+def _run_and_store(store: LocalStore, plan_id: str, name: str, fields: dict, folder: str = "") -> RobotCommands:
+    """Execute the trajectory in `folder` (the plan's root by default) and store the commands as `name`."""
+    trajectory = HandTrajectory.model_validate_json(store.get(plan_id, f"{folder}/trajectory.json".lstrip("/")))
     try:
         commands = execute(_request({**fields, "trajectory": trajectory}))
     except ExecutionFailed as error:

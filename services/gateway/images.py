@@ -7,6 +7,7 @@ transform is returned so that intrinsics given for the uploaded image can be map
 import io
 import math
 
+import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from shared.errors import InvalidInput, PayloadTooLarge, UnsupportedMedia
@@ -52,12 +53,26 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         image = image.convert("RGB")
     except (OSError, SyntaxError, ValueError) as exc:
         raise InvalidInput(f"image is truncated or corrupt ({exc})") from None
-    frame = image.resize(size, Image.Resampling.BILINEAR).crop((*offset, offset[0] + WIDTH, offset[1] + HEIGHT))
+    frame = resize_bicubic(image, (offset[0] / scale, offset[1] / scale, (offset[0] + WIDTH) / scale,
+                                   (offset[1] + HEIGHT) / scale), (width, height))
     out = io.BytesIO()
     frame.save(out, format="PNG", compress_level=1)
     transform = ImageTransform(original_width=width, original_height=height, width=WIDTH, height=HEIGHT,
                                scale=scale, offset_x=offset[0], offset_y=offset[1])
     return out.getvalue(), transform
+
+
+def resize_bicubic(image: Image.Image, box: tuple[float, float, float, float],
+                   original: tuple[int, int]) -> Image.Image:
+    """The planner frame cut from `box` (pixels of the `original` width x height; `image` may be a JPEG decoded
+    at a reduced scale) with bicubic interpolation on float pixels, rounded to 8 bits once: as the reference
+    resizes its frames (torchvision's antialiased bicubic on float tensors, which Pillow's float-mode resampling
+    matches to 1e-4 of the pixel range)."""
+    fx, fy = image.width / original[0], image.height / original[1]
+    scaled = (box[0] * fx, box[1] * fy, box[2] * fx, box[3] * fy)
+    bands = [np.asarray(band.convert("F").resize((WIDTH, HEIGHT), Image.Resampling.BICUBIC, box=scaled))
+             for band in image.split()]
+    return Image.fromarray(np.clip(np.round(np.stack(bands, axis=-1)), 0, 255).astype(np.uint8))
 
 
 def depth_png(data: bytes, size: tuple[int, int], transform: ImageTransform | None = None) -> bytes:

@@ -13,6 +13,8 @@ _OPTION_FIELDS = {
     "intrinsics": {"type": "string", "description": 'JSON: {"fx": .., "fy": .., "cx": .., "cy": ..} (pixels)'},
     "calibration": {"type": "string", "description": 'JSON: {"rotation": [[..],[..],[..]], "translation": [..]}'},
     "hand": {"type": "string", "enum": ["right", "left"], "default": "right"},
+    "samples": {"type": "integer", "minimum": 1, "maximum": 8, "default": 1,
+                "description": "Candidates per stage (best-of-N), each scored; the best continues the plan."},
 }
 _DEPTH = {"type": "string", "format": "binary",
           "description": "Optional first-frame depth: 16-bit PNG in millimetres, the size of the image/video."}

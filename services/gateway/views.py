@@ -3,10 +3,13 @@
 from datetime import datetime
 
 from shared.records import PlanRecord
-from shared.schemas.plan import TERMINAL, JobState, Plan, Timings
+from shared.schemas.plan import TERMINAL, CandidateView, JobState, Plan, StageCandidates, Status, Timings
+from shared.stages import candidate_folder
 
 # Routes that serve well-known artifacts by a short name.
 NAMED_ARTIFACTS = {"video.mp4": "video", "trajectory.json": "trajectory", "commands.json": "commands"}
+CANDIDATE_ARTIFACTS = {"video.mp4": "video", "trajectory.json": "trajectory", "commands.json": "commands",
+                       "score.json": "score"}
 
 
 def _seconds(start: datetime | None, end: datetime | None) -> float | None:
@@ -20,6 +23,40 @@ def _span(states: list[JobState], until: datetime) -> float | None:
     ends = [s.finished_at for s in states if s.finished_at]
     running = any(s.status == "running" for s in states)
     return _seconds(min(starts), until if running or not ends else max(ends))
+
+
+def _combined(states: list[JobState]) -> Status:
+    """One status for a candidate's jobs: the first of failed, canceled, running that any has, else succeeded
+    when all have, else queued."""
+    statuses = {s.status for s in states}
+    for status in ("failed", "canceled", "running"):
+        if status in statuses:
+            return status  # type: ignore[return-value]
+    if statuses == {"succeeded"}:
+        return "succeeded"
+    return "running" if "succeeded" in statuses else "queued"
+
+
+def _candidates(record: PlanRecord, root: str) -> list[StageCandidates]:
+    """Each best-of-N stage's candidates: their jobs' status, their scores once the select job chose, links."""
+    spec, jobs = record.spec, record.jobs
+    if spec.options.samples <= 1:
+        return []
+    artifacts = set(record.artifacts)
+    stages = []
+    for k in range(1, len(spec.instructions) + 1):
+        select = jobs.get(f"select-{k}")
+        scores = {score.candidate: score for score in (select.candidates or [])} if select else {}
+        views = []
+        for i in range(1, spec.options.samples + 1):
+            folder = candidate_folder(k, i)
+            states = [jobs[name] for name in (f"extractor-{k}-{i}", f"executor-{k}-{i}") if name in jobs]
+            links = {short: f"{root}/artifacts/{folder}/{name}" for name, short in CANDIDATE_ARTIFACTS.items()
+                     if f"{folder}/{name}" in artifacts}
+            views.append(CandidateView(candidate=i, status=_combined(states), score=scores.get(i), links=links))
+        chosen = next((score.candidate for score in scores.values() if score.chosen), None)
+        stages.append(StageCandidates(stage=k, chosen=chosen, candidates=views))
+    return stages
 
 
 def plan_json(record: PlanRecord) -> bytes:
@@ -55,6 +92,7 @@ def plan_view(record: PlanRecord) -> Plan:
         instructions=spec.instructions,
         options=spec.options,
         stages=stages,
+        candidates=_candidates(record, root),
         extraction=jobs.get("extractor"),
         execution=jobs.get("executor"),
         backends={j.name.split("-")[0]: jobs[j.name].backend for j in spec.jobs if jobs[j.name].backend},

@@ -1,4 +1,9 @@
-"""The planner's job: generate one stage of a plan's video and append it to the plan's video."""
+"""The planner's job: generate one stage of a plan's video, as one or several candidates (best-of-N `samples`).
+
+With one sample the stage is published at once (`stages/<k>/...` and the plan's `video.mp4`). With more, each
+candidate goes to `stages/<k>/candidates/<i>/` and the stage's select job (shared.selection) publishes the best.
+Stage k > 1 continues from stage k - 1's lossless `history.safetensors` and its `stage.json` backend state.
+"""
 
 import time
 
@@ -6,14 +11,19 @@ import cv2
 import numpy as np
 
 from services.planner.backends import load_backend
-from services.planner.backends.base import FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, StageInput
+from services.planner.backends.base import (
+    FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, StageInput, StageOutput,
+)
+from services.planner.history import history_bytes, load_history
+from services.planner.seeds import stage_seed
 from shared.errors import StageFailed
 from shared.geometry import default_intrinsics
 from shared.jobs import JobContext, run_job
 from shared.schemas.common import Intrinsics
 from shared.schemas.stage import StageInfo
 from shared.settings import get_settings
-from shared.video import decode_frames, encode_mp4
+from shared.stages import HISTORY, STAGE_JSON, VIDEO, candidate_folder, stage_folder, write_plan_video
+from shared.video import encode_mp4
 
 _backend: PlannerBackend | None = None
 
@@ -44,40 +54,51 @@ def _generate_stage(ctx: JobContext) -> None:
                          cv2.COLOR_BGR2RGB)
     history, previous_state = None, {}
     if k > 1:
-        history = decode_frames(store.get(spec.id, f"stages/{k - 1}/video.mp4"), last=options.history_frames)
-        previous = StageInfo.model_validate_json(store.get(spec.id, f"stages/{k - 1}/stage.json"))
+        history = load_history(store.get(spec.id, f"{stage_folder(k - 1)}/{HISTORY}"))
+        previous = StageInfo.model_validate_json(store.get(spec.id, f"{stage_folder(k - 1)}/{STAGE_JSON}"))
         previous_state = previous.backend_state
+    seeds = [stage_seed(options.seed or 0, k, i) for i in range(1, options.samples + 1)]
     started = time.monotonic()
-    out = backend().generate(
+    outputs = backend().generate_candidates(
         StageInput(
             stage=k, num_stages=len(spec.instructions), instruction=spec.instructions[k - 1], image=image,
-            history=history, seed=options.seed or 0, steps=options.steps, text_guidance=options.text_guidance,
+            history=history, seed=seeds[0], steps=options.steps, text_guidance=options.text_guidance,
             history_guidance=options.history_guidance, previous_state=previous_state,
             intrinsics=spec.intrinsics or Intrinsics(**default_intrinsics(WIDTH, HEIGHT)),
+            keep_frames=options.history_frames,
         ),
+        seeds,
         lambda fraction: ctx.progress(0.9 * fraction),
     )
+    duration = round(time.monotonic() - started, 3)
+    best_of_n = options.samples > 1
+    for index, (seed, out) in enumerate(zip(seeds, outputs), start=1):
+        folder = candidate_folder(k, index) if best_of_n else stage_folder(k)
+        _write_output(ctx, folder, out, seed, duration, index if best_of_n else None)
+    ctx.progress(0.95)
+    if not best_of_n:
+        write_plan_video(store, spec.id, options.history_frames, k, FPS)
+
+
+def _write_output(ctx: JobContext, folder: str, out: StageOutput, seed: int, duration_s: float,
+                  candidate: int | None) -> None:
+    """One stage output's video, lossless history, backend artifacts and stage.json under `folder`."""
+    spec, store, k, options = ctx.spec, ctx.store, ctx.job.stage, ctx.spec.options
+    assert k is not None
     if out.frames.shape != (FRAMES_PER_STAGE, HEIGHT, WIDTH, 3):
         raise StageFailed(f"backend {backend().name} returned frames of shape {out.frames.shape}")
-    folder = f"stages/{k}"
+    if out.tail is None or len(out.tail) != options.history_frames:
+        raise StageFailed(f"backend {backend().name} kept no history of {options.history_frames} frames")
     for name, data in out.artifacts.items():
         store.put(spec.id, f"{folder}/{name}", data)
-    store.put(spec.id, f"{folder}/video.mp4", encode_mp4(out.frames, FPS))
+    store.put(spec.id, f"{folder}/{VIDEO}", encode_mp4(out.frames, FPS))
+    store.put(spec.id, f"{folder}/{HISTORY}", history_bytes(out.tail))
     h = options.history_frames if k > 1 else 0
     info = StageInfo(
         plan_id=spec.id, stage=k, instruction=spec.instructions[k - 1], backend=backend().name,
-        seed=options.seed or 0, steps=options.steps, text_guidance=options.text_guidance,
+        seed=seed, steps=options.steps, text_guidance=options.text_guidance,
         history_guidance=options.history_guidance, history_frames=h, frames=len(out.frames), fps=FPS,
         width=WIDTH, height=HEIGHT, first_frame=0 if k == 1 else FRAMES_PER_STAGE + (k - 2) * (FRAMES_PER_STAGE - h),
-        duration_s=round(time.monotonic() - started, 3), backend_state=out.state,
+        duration_s=duration_s, backend_state=out.state, candidate=candidate,
     )
-    store.put(spec.id, f"{folder}/stage.json", info.model_dump_json(by_alias=True, indent=2).encode())
-    ctx.progress(0.95)
-    store.put(spec.id, "video.mp4", encode_mp4(_plan_frames(ctx, k), FPS))
-
-
-def _plan_frames(ctx: JobContext, last_stage: int) -> np.ndarray:
-    """Stages 1..last_stage joined, each later stage without the history frames it repeats."""
-    h = ctx.spec.options.history_frames
-    parts = [decode_frames(ctx.store.get(ctx.spec.id, f"stages/{k}/video.mp4")) for k in range(1, last_stage + 1)]
-    return np.concatenate([parts[0]] + [p[h:] for p in parts[1:]])
+    store.put(spec.id, f"{folder}/{STAGE_JSON}", info.model_dump_json(by_alias=True, indent=2).encode())

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator
 
 from shared.schemas.common import Calibration, Contract, Finite, HandSide, ImageTransform, Intrinsics, Problem, Robot
+from shared.schemas.stage import CandidateScore
 
 Status = Literal["queued", "running", "succeeded", "failed", "canceled"]
 Phase = Literal["queued", "planning", "extracting", "executing", "done"]
@@ -14,6 +15,7 @@ TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
 
 HISTORY_FRAMES = (1, 5, 9, 13, 17, 21)
 MAX_STAGES = 8
+MAX_SAMPLES = 8
 MAX_INSTRUCTION_CHARS = 1000
 Instruction = Annotated[str, Field(min_length=1, max_length=MAX_INSTRUCTION_CHARS)]
 
@@ -30,6 +32,8 @@ class PlanOptions(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the uploaded image, pixels.")
     calibration: Calibration | None = Field(None, description="Camera-to-robot transform; default: robot profile's.")
     hand: HandSide = Field("right", description="Which hand the extractor tracks.")
+    samples: int = Field(1, ge=1, le=MAX_SAMPLES, description="Candidates per stage (best-of-N): each is extracted "
+                         "(and executed), scored, and the best one continues the plan.")
 
     @field_validator("history_frames")
     @classmethod
@@ -76,8 +80,11 @@ class JobRef(Contract):
     name: str
     queue: Literal["planner", "extractor", "executor"]
     func: str = Field(description="Dotted path of the job function; the gateway never imports it.")
-    stage: int | None = Field(None, description="1-based planner stage, for planner jobs.")
+    stage: int | None = Field(None, description="1-based planner stage, for planner and candidate jobs.")
+    candidate: int | None = Field(None, description="1-based candidate of the stage, for a candidate's jobs.")
     weight: float = Field(1.0, description="Share of the plan's progress this job accounts for.")
+    depends_on: list[str] | None = Field(
+        None, description="Names of the jobs this one waits for; null: the job before it in the chain.")
 
 
 class PlanSpec(Contract):
@@ -111,6 +118,23 @@ class JobState(Contract):
     attempts: int = 0
     backend: str | None = None
     error: Problem | None = None
+    candidates: list[CandidateScore] | None = Field(
+        None, description="A select job's result: the scores of its stage's candidates, the chosen one marked.")
+
+
+class CandidateView(Contract):
+    """One candidate of a best-of-N stage, as the status document shows it."""
+
+    candidate: int = Field(ge=1)
+    status: Status = Field(description="Of its extraction and execution jobs together.")
+    score: CandidateScore | None = Field(None, description="Once the stage's candidates are all scored.")
+    links: dict[str, str] = Field(description="Its artifacts that exist: video, trajectory, commands, score.")
+
+
+class StageCandidates(Contract):
+    stage: int = Field(ge=1)
+    chosen: int | None = Field(None, description="The candidate that continues the plan, once chosen.")
+    candidates: list[CandidateView]
 
 
 class Timings(Contract):
@@ -137,6 +161,8 @@ class Plan(Contract):
     instructions: list[str]
     options: PlanOptions
     stages: list[JobState]
+    candidates: list[StageCandidates] = Field(
+        default_factory=list, description="Best-of-N (`samples` > 1): each stage's candidates with their scores.")
     extraction: JobState | None = None
     execution: JobState | None = None
     backends: dict[str, str]

@@ -1,4 +1,5 @@
-"""Artifacts a planner stage writes: `stages/<k>/stage.json` and, for the stub backend, `stages/<k>/truth.json`."""
+"""Artifacts a planner stage writes: `stages/<k>/stage.json`, for the stub backend `stages/<k>/truth.json`, and with
+best-of-N `samples` each candidate's `stages/<k>/candidates/<i>/score.json`."""
 
 from typing import Annotated, Any, Literal
 
@@ -7,6 +8,35 @@ from pydantic import Field
 from shared.schemas.common import Contract, Finite, Intrinsics, Quat, Vec3
 
 Keypoints3 = Annotated[list[Vec3], Field(min_length=21, max_length=21)]
+Fraction = Annotated[Finite, Field(ge=0, le=1)]
+
+
+class CandidateScore(Contract):
+    """`stages/<k>/candidates/<i>/score.json`: how executable candidate i of stage k is (shared.scoring).
+
+    `score` is the weighted mean of the components that exist (IK and joint-limit margin only with a robot); a
+    candidate whose extraction failed scores 0. Each component is in [0, 1], higher is better."""
+
+    schema_: Literal["lvp.candidate_score/v1"] = Field("lvp.candidate_score/v1", alias="schema")
+    stage: int = Field(ge=1)
+    candidate: int = Field(ge=1, description="1-based candidate index in the stage.")
+    seed: int
+    score: Fraction
+    measured_fraction: Fraction | None = Field(
+        None, description="Frames whose hand was measured: detected and not filled in by interpolation.")
+    camera_stillness: Fraction | None = Field(
+        None, description="1 - camera-motion score / its threshold, clipped (the paper filtered camera motion).")
+    camera_motion: Finite | None = Field(None, description="The extractor's camera-motion score, pixels.")
+    ik_reached_fraction: Fraction | None = Field(None, description="Waypoints the IK reached (executor).")
+    joint_limit_margin: Fraction | None = Field(
+        None, description="Smallest distance of any commanded joint to its nearer limit over half its range.")
+    smoothness: Fraction | None = Field(None, description="1 / (1 + mean wrist jerk / jerk scale).")
+    mean_jerk: Finite | None = Field(None, description="Mean norm of the wrist's third derivative, m/s^3.")
+    weights: dict[str, float] = Field(description="Weight of each component in `score`.")
+    problem: str | None = Field(None, description="Why components are missing (extraction or execution failed).")
+    chosen: bool = Field(False, description="This candidate continues the plan (highest score; ties: lowest i).")
+
+    model_config = {"populate_by_name": True}
 
 
 class StageInfo(Contract):
@@ -31,6 +61,10 @@ class StageInfo(Contract):
     backend_state: dict[str, Any] = Field(
         default_factory=dict, description="Backend-specific state the next stage continues from."
     )
+    candidate: int | None = Field(
+        None, description="Which candidate (1-based) of the stage this is; null when the plan has one sample.")
+    candidates: list[CandidateScore] = Field(
+        default_factory=list, description="In stages/<k>/stage.json of a best-of-N plan: every candidate's score.")
 
     model_config = {"populate_by_name": True}
 

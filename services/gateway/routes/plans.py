@@ -50,7 +50,7 @@ async def create_plan(request: Request, response: Response, caller: CallerDep, s
             intrinsics=transform.map_intrinsics(options.intrinsics) if options.intrinsics
             else Intrinsics(**default_intrinsics(transform.width, transform.height)),
             intrinsics_source="request" if options.intrinsics else "default",
-            jobs=plan_chain(len(submission.instructions), options.robot),
+            jobs=plan_chain(len(submission.instructions), options.robot, options.samples),
         )
 
     key = fingerprint(submission.image, submission.depth or b"", *submission.instructions,

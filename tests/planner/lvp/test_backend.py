@@ -1,5 +1,6 @@
 """LvpBackend.generate on the tiny real model (loaded from the original layout), at 32 x 32 pixels."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -7,8 +8,8 @@ import pytest
 import torch
 
 from services.planner.backends.base import FRAMES_PER_STAGE, StageInput
-from services.planner.backends.lvp.backend import LvpBackend
-from services.planner.backends.lvp.text import TEXT_TOKENS
+from services.planner.backends.lvp.backend import LvpBackend, to_uint8
+from services.planner.backends.lvp.text import TEXT_TOKENS, clean_prompt
 from shared.errors import InvalidInput, JobCanceled
 from shared.schemas.common import Intrinsics
 from tests.planner.lvp.conftest import SIZE
@@ -99,3 +100,34 @@ def test_image_features_are_the_penultimate_clip_layer(backend: LvpBackend) -> N
         hook.remove()
     assert features.shape == (1, (SIZE // 8) ** 2 + 1, 24)
     assert torch.equal(features, captured[0])
+
+
+def test_candidates_in_chunks_equal_each_candidate_alone(original_dir: Path, config_dir: Path) -> None:
+    """Three seeds with at most two per forward: two chunks; each candidate is its seed's stage."""
+    batched = LvpBackend.load(original_dir, config_dir=config_dir, device="cpu", dtype="float32", width=SIZE,
+                              height=SIZE, batch_guidance=True, max_batch=2)
+    progress: list[float] = []
+    outs = batched.generate_candidates(replace(stage_input(), keep_frames=5), [3, 4, 5], progress.append)
+    assert progress == [0.25, 0.5, 0.75, 1.0]
+    for seed, out in zip([3, 4, 5], outs):
+        alone = batched.generate(replace(stage_input(seed=seed), keep_frames=5), lambda _: None)
+        assert out.tail is not None and alone.tail is not None and out.tail.shape == (5, SIZE, SIZE, 3)
+        np.testing.assert_allclose(out.tail, alone.tail, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(to_uint8(out.tail), out.frames[-5:])
+    assert not np.allclose(outs[0].tail, outs[1].tail)  # type: ignore[arg-type]
+
+
+def test_a_float_history_is_encoded_as_given(backend: LvpBackend) -> None:
+    """The lossless hand-off: the float frames themselves are encoded, not an 8-bit rounding of them."""
+    first = backend.generate(replace(stage_input(), keep_frames=5), lambda _: None)
+    assert first.tail is not None and first.tail.dtype == np.float32
+    assert not np.array_equal(first.tail, to_uint8(first.tail) / np.float32(255.0))
+    out = backend.generate(stage_input(stage=2, history=first.tail, instruction="moves it left"), lambda _: None)
+    np.testing.assert_array_equal(out.frames[:5], backend.decode(backend.encode_video(first.tail))[:5])
+    assert not torch.equal(backend.encode_video(first.tail), backend.encode_video(to_uint8(first.tail)))
+
+
+def test_prompts_are_cleaned_as_the_reference_tokenizer_does() -> None:
+    assert clean_prompt("  a hand  picks up the cafÃ© cup &amp;amp; the\n bowl ") == \
+        "a hand picks up the café cup & the bowl"
+    assert clean_prompt("pick &lt;b&gt;up&lt;/b&gt;") == "pick <b>up</b>"

@@ -22,9 +22,9 @@ class ImageEncoder:
 
     @torch.no_grad()
     def __call__(self, image: np.ndarray) -> torch.Tensor:
-        """`image`: (H, W, 3) uint8 RGB."""
+        """`image`: (H, W, 3) float32 RGB in [0, 1] (the stage's first frame, as the reference keeps it: float)."""
         dtype = self.model.dtype
-        pixels = torch.from_numpy(image).to(self.device).permute(2, 0, 1)[None].float() / 255.0
+        pixels = torch.from_numpy(image).to(self.device).permute(2, 0, 1)[None].float()
         pixels = F.interpolate(pixels, size=(self.size, self.size), mode="bicubic", align_corners=False)
         mean = torch.tensor(CLIP_MEAN, device=self.device).view(1, 3, 1, 1)
         std = torch.tensor(CLIP_STD, device=self.device).view(1, 3, 1, 1)

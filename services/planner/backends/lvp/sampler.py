@@ -6,7 +6,12 @@ timestep), future frames follow the schedule. Per step, up to three passes are c
     pred = (1 + w_text + w_hist) * cond - w_text * uncond_text - w_hist * uncond_hist
 
 cond: clean history + instruction; uncond_text: clean history + empty prompt; uncond_hist: history replaced
-by pure noise at the largest timestep + instruction. A pass whose weight is 0 is not run.
+by pure noise at the largest timestep + instruction. A pass whose weight is 0 is not run. The latents carry a
+batch dimension, one element per candidate of the stage; the conditioning is shared by all of them.
+
+As the reference (`sample_seq` in buoyancy99/large-video-planner): its schedule, per-token timesteps, history reset
+every step, and fresh noise for the replaced history at every step. Unlike it, on purpose: the guidance
+combination is float32 (closer to a float32 run than its bf16 combination).
 """
 
 from collections.abc import Callable
@@ -19,9 +24,17 @@ from diffusers import UniPCMultistepScheduler
 FLOW_SHIFT = 3.0
 TRAIN_TIMESTEPS = 1000
 LATENT_CHANNELS = 16
-# Upstream Wan samples sigmas linspace(1, 0) and scales them by 0.999 before the shift; passing those sigmas
-# gives its exact timesteps (999, ..., 136, 71) where diffusers' own spacing ends ..., 138, 74.
-SIGMA_MAX = 0.999
+
+
+def shift_sigmas(sigmas: np.ndarray) -> np.ndarray:
+    """The flow shift s -> shift * s / (1 + (shift - 1) * s)."""
+    return FLOW_SHIFT * sigmas / (1 + (FLOW_SHIFT - 1) * sigmas)
+
+
+SIGMA_MAX = float(shift_sigmas(np.float64(1.0 - 1.0 / TRAIN_TIMESTEPS)))
+"""0.99967: the reference's scheduler builds its training sigmas `1 - linspace(1, 1/1000, 1000)[::-1]` and shifts
+them once at construction; `set_timesteps` then spaces sigmas linearly from that largest one and shifts them again
+(diffusers applies that second shift to the sigmas we pass). Upstream Wan instead starts at 0.999, shifted once."""
 
 
 @dataclass(frozen=True)
@@ -32,9 +45,23 @@ class Guidance:
     """w_hist: weight of (cond - uncond_hist); 0 skips the noised-history pass."""
 
 
+class HistoryNoise:
+    """The pure noise that replaces the history in the uncond_hist pass, drawn afresh at every step as the
+    reference does (`randn_like` inside its loop). One CPU generator per candidate: a candidate's draws depend on
+    its seed alone, whatever the batch it runs in and on any device."""
+
+    def __init__(self, generators: list[torch.Generator]) -> None:
+        self.generators = generators
+
+    def draw(self, context: torch.Tensor) -> torch.Tensor:
+        """[candidates, 16, n_history, h, w] float32 on the device of `context` ([1, 16, n_history, h, w])."""
+        shape = (1, *context.shape[1:])
+        return torch.cat([torch.randn(shape, generator=g) for g in self.generators]).to(context.device)
+
+
 @dataclass(frozen=True)
 class Conditioning:
-    """What the passes of one stage read; tensors on the transformer's device."""
+    """What the passes of one stage read; tensors on the transformer's device, batch 1 (shared by candidates)."""
 
     text: torch.Tensor
     """Instruction embedding, [1, 512, text_dim]."""
@@ -44,8 +71,8 @@ class Conditioning:
     """CLIP features of the stage's first frame, [1, image_tokens, image_dim]."""
     context: torch.Tensor
     """Clean history latents, [1, 16, n_history, h, w], float32."""
-    history_noise: torch.Tensor
-    """Pure noise that replaces the history in the uncond_hist pass, shape of `context`, float32."""
+    history_noise: HistoryNoise
+    """Draws the noise of the uncond_hist pass, per step and candidate."""
 
     @property
     def history_frames(self) -> int:
@@ -59,22 +86,21 @@ def new_scheduler() -> UniPCMultistepScheduler:
 
 
 def set_timesteps(scheduler: UniPCMultistepScheduler, steps: int, device: torch.device) -> torch.Tensor:
-    """Upstream Wan's `steps` timesteps, largest first, on `device`."""
+    """The reference's `steps` timesteps, largest first, on `device`: sigmas linspace(SIGMA_MAX, 0, steps + 1)[:-1]
+    shifted by diffusers, timesteps = sigmas * 1000 truncated to int64, final sigma 0."""
     scheduler.set_timesteps(sigmas=np.linspace(SIGMA_MAX, 0.0, steps + 1)[:-1], device=device)
     return scheduler.timesteps
 
 
-def initial_latents(context: torch.Tensor, latent_frames: int,
-                    generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-    """(latents, history_noise), float32 on the device of `context`: noise for all `latent_frames` frames with the
-    history replaced by `context`, and the separate noise the uncond_hist pass sees. Drawn on the CPU generator,
-    so a seed gives the same video on any device."""
+def initial_latents(context: torch.Tensor, latent_frames: int, generators: list[torch.Generator]) -> torch.Tensor:
+    """[candidates, 16, latent_frames, h, w] float32 on the device of `context`: each candidate's noise drawn from
+    its own CPU generator (so a seed gives the same video on any device and in any batch), history replaced by
+    `context`."""
     _, channels, history, height, width = context.shape
-    noise = torch.randn((1, channels, latent_frames, height, width), generator=generator)
-    history_noise = torch.randn(tuple(context.shape), generator=generator)
+    noise = torch.cat([torch.randn((1, channels, latent_frames, height, width), generator=g) for g in generators])
     latents = noise.to(context.device)
     latents[:, :, :history] = context
-    return latents, history_noise.to(context.device)
+    return latents
 
 
 class DiffusionForcingSampler:
@@ -84,21 +110,21 @@ class DiffusionForcingSampler:
     def __init__(self, transformer: torch.nn.Module, batch_passes: bool) -> None:
         self.transformer = transformer
         self.batch_passes = batch_passes
-        """Run the active passes as one forward of batch size 1-3 (faster, ~3x activation memory)."""
+        """Run the active passes as one forward of 1-3 times the candidates (faster, ~3x activation memory)."""
 
     def token_timesteps(self, latents: torch.Tensor, t: torch.Tensor, history: int,
                         history_t: torch.Tensor) -> torch.Tensor:
-        """[1, tokens] timestep per token: `history_t` for the first `history` latent frames, `t` after."""
+        """[batch, tokens] timestep per token: `history_t` for the first `history` latent frames, `t` after."""
         _, p_h, p_w = self.transformer.config.patch_size
-        frames, height, width = latents.shape[2:]
+        batch, _, frames, height, width = latents.shape
         per_frame = torch.full((frames,), float(t), device=latents.device)
         per_frame[:history] = float(history_t)
-        return per_frame.repeat_interleave((height // p_h) * (width // p_w))[None]
+        return per_frame.repeat_interleave((height // p_h) * (width // p_w))[None].expand(batch, -1)
 
     def _forward(self, latents: torch.Tensor, timesteps: torch.Tensor, text: torch.Tensor,
                  image: torch.Tensor) -> torch.Tensor:
-        """Flow prediction (eps - z0), float32, [B, 16, F, h, w]. The I2V mask and image channels are zeros:
-        LVP conditions through the clean history frames instead."""
+        """Flow prediction (eps - z0), float32, [B, 16, F, h, w]; `text` has batch B, `image` batch 1. The I2V
+        mask and image channels are zeros: LVP conditions through the clean history frames instead."""
         config, dtype = self.transformer.config, self.transformer.dtype
         batch, _, frames, height, width = latents.shape
         zeros = latents.new_zeros((batch, config.in_channels - LATENT_CHANNELS, frames, height, width))
@@ -110,23 +136,26 @@ class DiffusionForcingSampler:
 
     @torch.no_grad()
     def predict(self, latents: torch.Tensor, t: torch.Tensor, clean_t: torch.Tensor, noise_t: torch.Tensor,
-                cond: Conditioning, guidance: Guidance) -> torch.Tensor:
-        """The combined prediction for `latents` ([1, 16, F, h, w], history already clean) at timestep `t`.
-        `clean_t`/`noise_t`: the timesteps of clean and of fully noised history."""
-        history = cond.history_frames
+                cond: Conditioning, guidance: Guidance, history_noise: torch.Tensor | None) -> torch.Tensor:
+        """The combined prediction for `latents` ([B, 16, F, h, w], history already clean) at timestep `t`.
+        `clean_t`/`noise_t`: the timesteps of clean and of fully noised history; `history_noise` ([B, 16,
+        n_history, h, w]) replaces the history in the uncond_hist pass (needed when `guidance.history`)."""
+        history, batch = cond.history_frames, latents.shape[0]
         clean_steps = self.token_timesteps(latents, t, history, clean_t)
-        passes = [(1.0, latents, clean_steps, cond.text)]
+        text = cond.text.expand(batch, -1, -1)
+        passes = [(1.0, latents, clean_steps, text)]
         if guidance.text:
-            passes.append((guidance.text, latents, clean_steps, cond.empty_text))
+            passes.append((guidance.text, latents, clean_steps, cond.empty_text.expand(batch, -1, -1)))
         if guidance.history:
+            assert history_noise is not None, "the uncond_hist pass needs history noise"
             noised = latents.clone()
-            noised[:, :, :history] = cond.history_noise
-            passes.append((guidance.history, noised, self.token_timesteps(latents, t, history, noise_t), cond.text))
+            noised[:, :, :history] = history_noise
+            passes.append((guidance.history, noised, self.token_timesteps(latents, t, history, noise_t), text))
         if self.batch_passes and len(passes) > 1:
             stacked = [torch.cat([entry[i] for entry in passes]) for i in (1, 2, 3)]
             outputs = list(self._forward(*stacked, cond.image).chunk(len(passes)))
         else:
-            outputs = [self._forward(x, steps, text, cond.image) for _, x, steps, text in passes]
+            outputs = [self._forward(x, steps, text_, cond.image) for _, x, steps, text_ in passes]
         weights = [weight for weight, *_ in passes[1:]]
         prediction = (1.0 + sum(weights)) * outputs[0]
         for weight, output in zip(weights, outputs[1:]):
@@ -135,13 +164,14 @@ class DiffusionForcingSampler:
 
     def sample(self, latents: torch.Tensor, cond: Conditioning, guidance: Guidance,
                scheduler: UniPCMultistepScheduler, on_progress: Callable[[float], None]) -> torch.Tensor:
-        """Denoise `latents` ([1, 16, F, h, w], float32) over the scheduler's timesteps; the history latents are
+        """Denoise `latents` ([B, 16, F, h, w], float32) over the scheduler's timesteps; the history latents are
         reset to `cond.context` after every step, so they come out bit-equal to it. `on_progress(fraction)` runs
         after each step and may raise to cancel."""
         timesteps = scheduler.timesteps
         history = cond.history_frames
         for index, t in enumerate(timesteps):
-            prediction = self.predict(latents, t, timesteps[-1], timesteps[0], cond, guidance)
+            noise = cond.history_noise.draw(cond.context) if guidance.history else None
+            prediction = self.predict(latents, t, timesteps[-1], timesteps[0], cond, guidance, noise)
             latents = scheduler.step(prediction, t, latents, return_dict=False)[0]
             latents[:, :, :history] = cond.context
             on_progress((index + 1) / len(timesteps))

@@ -1,7 +1,9 @@
 """UMT5 text embeddings of instructions, computed once per distinct text."""
 
+import html
 from collections import OrderedDict
 
+import ftfy
 import torch
 from transformers import UMT5EncoderModel
 from transformers.tokenization_utils_base import PreTrainedTokenizerBase
@@ -13,9 +15,16 @@ TEXT_TOKENS = 512
 context must be exactly 512 tokens long, zero past the prompt."""
 
 
+def clean_prompt(text: str) -> str:
+    """The reference tokenizer's cleaning: ftfy's mojibake and entity repair, HTML entities unescaped twice
+    (`&amp;amp;` -> `&`), then whitespace runs collapsed to one space and the ends stripped."""
+    text = html.unescape(html.unescape(ftfy.fix_text(text)))
+    return " ".join(text.split())
+
+
 class TextEncoder:
     """`encoder(text)` -> [1, 512, d_model] in the encoder's dtype on `device`: UMT5's last hidden state for the
-    prompt's tokens (end-of-text included), zeros after them. Results are cached, most recent `cache_size`."""
+    prompt's tokens (end-of-text included, after `clean_prompt`), zeros after them. Results are cached, most recent `cache_size`."""
 
     def __init__(self, model: UMT5EncoderModel, tokenizer: PreTrainedTokenizerBase, device: torch.device,
                  cache_size: int = 32) -> None:
@@ -35,8 +44,7 @@ class TextEncoder:
 
     @torch.no_grad()
     def _encode(self, text: str) -> torch.Tensor:
-        # Upstream Wan collapses runs of whitespace before tokenizing.
-        tokens = self.tokenizer([" ".join(text.split())], padding="max_length", max_length=TEXT_TOKENS, truncation=True,
+        tokens = self.tokenizer([clean_prompt(text)], padding="max_length", max_length=TEXT_TOKENS, truncation=True,
                                 add_special_tokens=True, return_attention_mask=True, return_tensors="pt")
         ids, mask = tokens.input_ids.to(self.device), tokens.attention_mask.to(self.device)
         with running_on(self.model, self.device) as model:

@@ -7,7 +7,7 @@ where stage k ended: its first h frames are the history it is given, its hand co
 import numpy as np
 
 from services.planner.backends.base import (
-    FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, ProgressCallback, StageInput, StageOutput,
+    FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, ProgressCallback, StageInput, StageOutput, unit_frames,
 )
 from services.planner.backends.stub.hand_model import HandGeometry, pose_hand
 from services.planner.backends.stub.motion import Motion, MotionPlanner
@@ -40,6 +40,7 @@ class StubBackend(PlannerBackend):
             frames=frames,
             state=state.model_dump(mode="json"),
             artifacts={TRUTH_JSON: truth.model_dump_json(by_alias=True).encode(), DEPTH_PNG: depth_png(depth)},
+            tail=unit_frames(frames[FRAMES_PER_STAGE - inp.keep_frames:]),
         )
 
     @staticmethod
@@ -50,8 +51,9 @@ class StubBackend(PlannerBackend):
         if inp.history is None or len(inp.history) == 0:
             return None
         h = len(inp.history)
-        if inp.history.shape[1:] != (HEIGHT, WIDTH, 3) or inp.history.dtype != np.uint8 or h > MAX_HISTORY:
-            raise InvalidInput(f"history must be (1..{MAX_HISTORY}, {HEIGHT}, {WIDTH}, 3) uint8, "
+        if (inp.history.shape[1:] != (HEIGHT, WIDTH, 3) or inp.history.dtype not in (np.uint8, np.float32)
+                or h > MAX_HISTORY):
+            raise InvalidInput(f"history must be (1..{MAX_HISTORY}, {HEIGHT}, {WIDTH}, 3) uint8 or float32, "
                                f"got {inp.history.shape} {inp.history.dtype}")
         if not inp.previous_state:
             raise InvalidInput("the stub backend continues a stage only from the state of a previous stub stage")
@@ -85,7 +87,9 @@ class StubBackend(PlannerBackend):
         renderer = HandRenderer(inp.intrinsics, WIDTH, HEIGHT)
         frames = np.empty((FRAMES_PER_STAGE, HEIGHT, WIDTH, 3), np.uint8)
         if h:
-            frames[:h] = inp.history
+            assert inp.history is not None
+            # The stub draws in 8 bits: a float history (levels / 255) rounds back to the levels exactly.
+            frames[:h] = np.round(unit_frames(inp.history) * 255.0).astype(np.uint8)
         frames[h:] = inp.image
         for start in range(0, FRAMES_PER_STAGE, CHUNK):
             times = range(max(start, h), min(start + CHUNK, FRAMES_PER_STAGE))
