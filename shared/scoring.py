@@ -9,7 +9,7 @@ Components, each in [0, 1] (higher is better), and their weights:
 - ik_reached_fraction (0.30): waypoints the robot's IK reached (only when the plan has a robot);
 - joint_limit_margin (0.10): the smallest distance of a commanded joint to its nearer limit, over half its range
   (only with a robot);
-- smoothness (0.20): 1 / (1 + mean wrist jerk / 20 m/s^3).
+- smoothness (0.20): 1 / (1 + mean wrist jerk / 50 m/s^3).
 A candidate whose extraction failed (no hand found) scores 0.
 """
 
@@ -21,9 +21,9 @@ from shared.schemas.trajectory import HandTrajectory
 
 WEIGHTS = {"measured_fraction": 0.30, "camera_stillness": 0.10, "ik_reached_fraction": 0.30,
            "joint_limit_margin": 0.10, "smoothness": 0.20}
-JERK_SCALE = 20.0
-"""m/s^3: the mean wrist jerk at which smoothness is 1/2 (a calm reach measures a few m/s^3, a jittery track
-hundreds)."""
+JERK_SCALE = 50.0
+"""m/s^3: the mean wrist jerk at which smoothness is 1/2; the stub's smooth reaches measure 38-58 m/s^3 through
+the extractor (seeds 0-3), a jittery track several times that."""
 
 
 def measured_fraction(trajectory: HandTrajectory) -> float:

@@ -14,7 +14,8 @@ from shared.files import write_atomic
 from shared.schemas.manifest import ArtifactEntry, Manifest
 
 PLAN_ID = re.compile(r"^[a-z]{2}_[0-9a-z]{26}$")
-ARTIFACT_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}){0,3}$")
+# Up to five segments: stages/<k>/candidates/<i>/<file> is the deepest artifact.
+ARTIFACT_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}){0,4}$")
 CONTENT_TYPES = {".json": "application/json", ".mp4": "video/mp4", ".png": "image/png", ".jpg": "image/jpeg"}
 MANIFEST = "manifest.json"
 
