@@ -24,7 +24,8 @@ def clean_prompt(text: str) -> str:
 
 class TextEncoder:
     """`encoder(text)` -> [1, 512, d_model] in the encoder's dtype on `device`: UMT5's last hidden state for the
-    prompt's tokens (end-of-text included, after `clean_prompt`), zeros after them. Results are cached, most recent `cache_size`."""
+    prompt's tokens (end-of-text included, after `clean_prompt`), zeros after them. Results are cached, most recent
+    `cache_size`."""
 
     def __init__(self, model: UMT5EncoderModel, tokenizer: PreTrainedTokenizerBase, device: torch.device,
                  cache_size: int = 32) -> None:
