@@ -5,6 +5,7 @@ Stage 2's history input must be bit-equal to stage 1's float output frames (not 
 the job read it from `stages/1/history.safetensors` and as the backend returned it; every stage has its own seed."""
 
 import io
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from shared.queue import enqueue_chain, plan_chain, queue
 from shared.records import PlanRecords, now
 from shared.schemas.plan import PlanOptions, PlanSpec
 from shared.schemas.stage import StageInfo
-from shared.settings import Settings
+from shared.settings import Settings, get_settings
 from shared.store import open_store
 from shared.video import decode_frames
 from shared.worker import HeartbeatWorker
@@ -52,6 +53,15 @@ class Recorder(PlannerBackend):
 
 
 @pytest.fixture
+def job_settings(settings: Settings, monkeypatch: pytest.MonkeyPatch) -> Iterator[Settings]:
+    """The test's store as the settings the in-process jobs read (get_settings is cached per process)."""
+    monkeypatch.setenv("LVP_STORE", settings.store)
+    get_settings.cache_clear()
+    yield settings
+    get_settings.cache_clear()
+
+
+@pytest.fixture
 def recorder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Recorder:
     model_dir = save_original_layout(build_models(0, TRANSFORMER_832X480, VAE_832X480), tmp_path / "model")
     config_dir = write_configs(tmp_path / "config", TRANSFORMER_832X480, VAE_832X480)
@@ -60,9 +70,9 @@ def recorder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Recorder:
     return backend
 
 
-def test_stage_two_continues_from_stage_ones_float_frames(redis: Redis, settings: Settings, recorder: Recorder,
-                                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("LVP_STORE", settings.store)
+def test_stage_two_continues_from_stage_ones_float_frames(redis: Redis, job_settings: Settings,
+                                                          recorder: Recorder) -> None:
+    settings = job_settings
     options = PlanOptions(robot="none", seed=3, steps=1, history_frames=HISTORY)
     spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["a hand picks up the cup",
                     "moves it left"], options=options, jobs=plan_chain(2, "none")[:2])

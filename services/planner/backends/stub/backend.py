@@ -48,6 +48,8 @@ class StubBackend(PlannerBackend):
         """The previous stage's state (None for a first stage), after checking the image and history."""
         if inp.image.shape != (HEIGHT, WIDTH, 3) or inp.image.dtype != np.uint8:
             raise InvalidInput(f"image must be ({HEIGHT}, {WIDTH}, 3) uint8, got {inp.image.shape} {inp.image.dtype}")
+        if not 1 <= inp.keep_frames <= MAX_HISTORY:
+            raise InvalidInput(f"keep_frames must be 1..{MAX_HISTORY}, got {inp.keep_frames}")
         if inp.history is None or len(inp.history) == 0:
             return None
         h = len(inp.history)
