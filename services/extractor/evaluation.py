@@ -1,7 +1,7 @@
 """Errors of an extracted trajectory against a ground truth (`lvp.hand_truth/v1`, e.g. the stub planner's).
 
-The truth is in the camera frame of its video; with a still camera that is C0, the frame trajectories are in.
-All errors are per frame, over every frame of the video (measured or filled in).
+The truth is in each frame's own camera; its per-frame camera rotation maps it into C0, the frame trajectories are
+in (identity for a still camera). All errors are per frame, over every frame of the video (measured or filled in).
 """
 
 from dataclasses import dataclass
@@ -42,14 +42,22 @@ def _wrist(doc: HandTrajectory) -> tuple[np.ndarray, np.ndarray]:
     return positions, quaternions
 
 
+def true_wrist_in_c0(truth: HandTruth) -> tuple[np.ndarray, Rotation]:
+    """The true wrist positions (T, 3, meters) and palm frames (T rotations) in C0: each frame's camera-frame
+    truth turned by that frame's camera rotation."""
+    camera = Rotation.from_quat([f.camera_rotation_wxyz for f in truth.frames], scalar_first=True)
+    positions = camera.apply(np.array([f.wrist_position for f in truth.frames]))
+    palms = camera * Rotation.from_quat([f.wrist_quaternion_wxyz for f in truth.frames], scalar_first=True)
+    return positions, palms
+
+
 def trajectory_errors(doc: HandTrajectory, truth: HandTruth) -> TrajectoryErrors:
     if doc.frame_count != len(truth.frames):
         raise ValueError(f"trajectory has {doc.frame_count} frames, truth {len(truth.frames)}")
     est_p, est_q = _wrist(doc)
-    true_p = np.array([f.wrist_position for f in truth.frames])
-    true_q = np.array([f.wrist_quaternion_wxyz for f in truth.frames])
+    true_p, true_r = true_wrist_in_c0(truth)
     est_d, true_d = est_p[1:] - est_p[0], true_p[1:] - true_p[0]
-    rotation = Rotation.from_quat(est_q, scalar_first=True).inv() * Rotation.from_quat(true_q, scalar_first=True)
+    rotation = Rotation.from_quat(est_q, scalar_first=True).inv() * true_r
     long = np.linalg.norm(true_d, axis=1) >= MIN_PATH_M
     cos = np.einsum("ti,ti->t", est_d[long], true_d[long]) / (
         np.linalg.norm(est_d[long], axis=1) * np.linalg.norm(true_d[long], axis=1) + 1e-12)

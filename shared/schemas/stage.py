@@ -36,10 +36,18 @@ class StageInfo(Contract):
 
 
 class TruthFrame(Contract):
+    """The hand in one frame, in that frame's camera; `camera_rotation_wxyz` maps it into C0."""
+
     index: int
     keypoints_cam: Keypoints3 = Field(description="21 keypoints, MediaPipe order, camera frame (OpenCV), meters.")
     wrist_position: Vec3 = Field(description="Camera frame, meters.")
     wrist_quaternion_wxyz: Quat = Field(description="Palm frame (shared.geometry.palm_frame) in the camera frame.")
+    camera_rotation_wxyz: Quat = Field(
+        [1.0, 0.0, 0.0, 0.0],
+        description="Rotation of this frame's camera in C0 (the video's first camera): p_C0 = R p_cam for a point, "
+        "R_C0 = R R_cam for a frame. The camera turns about its centre, so positions need no translation. "
+        "Identity for a still camera.",
+    )
     aperture: Finite = Field(description="Thumb-tip to index-tip distance, meters.")
     closure: Finite | None = Field(
         None, ge=0, le=1, description="Finger closure of the rendered hand: 0 open .. 1 closed on the object."
