@@ -51,11 +51,11 @@ KNUCKLE_Z_MM = {"index": -1.0, "middle": -3.0, "ring": -2.0, "pinky": 0.0}
 """The transverse arch: knuckles stand out toward the back of the hand (-z), the middle one most."""
 FINGER_SPLAY_DEG = {"index": 4.0, "middle": 0.0, "ring": -4.0, "pinky": -9.0}
 """Rest direction of each finger about the palm normal, + toward the thumb (fingers fan out slightly)."""
-FINGER_RADIUS_MM = {"index": 9.0, "middle": 9.2, "ring": 8.5, "pinky": 7.5}
+FINGER_RADIUS_MM = {"index": 10.0, "middle": 10.2, "ring": 9.5, "pinky": 8.5}
 """Half the finger's breadth at its base for the reference hand; phalanges taper toward the tip."""
 THUMB_CMC_MM = (24.0, 24.0, 6.0)
 """Thumb carpometacarpal joint in the reference hand frame (toward the thumb, along the hand, into the palm)."""
-THUMB_REST_DIRECTION = (0.62, 0.72, 0.30)
+THUMB_REST_DIRECTION = (0.50, 0.78, 0.38)
 """Direction of the thumb metacarpal in the flat hand (unnormalised), in the hand frame."""
 THUMB_RADIUS_MM = 11.0
 

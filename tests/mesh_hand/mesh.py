@@ -18,6 +18,8 @@ from tests.mesh_hand.kinematics import FINGERS, HandState
 
 SECTIONS = 24
 """Facets around a bone."""
+FOREARM_M = 0.3
+"""Length of forearm drawn behind the wrist."""
 
 
 class Material(IntEnum):
@@ -142,7 +144,7 @@ def build_hand_meshes(dims: HandDimensions) -> HandMeshes:
     for k, length in enumerate(dims.thumb_bones):
         end = length - radii[k + 1] if k == 2 else length
         bones[f"thumb{k + 1}"] = _phalanx(end, radii[k], radii[k + 1], nail=k == 2)
-    arm = bone_mesh(0.25, 0.3 * dims.breadth, 0.38 * dims.breadth, flatten=0.7)
+    arm = bone_mesh(FOREARM_M, 0.3 * dims.breadth, 0.38 * dims.breadth, flatten=0.7)
     # The forearm leaves the wrist backward: turn the bone's +y onto -y about z.
     arm.apply_transform(trimesh.transformations.rotation_matrix(np.pi, [0, 0, 1]))
     arm.apply_translation([0.02 * dims.breadth, 0.02 * dims.breadth, 0.02 * dims.breadth])

@@ -15,23 +15,29 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from tests.mesh_hand.kinematics import FingerAngles, HandPose, ThumbAngles
 
-Approach = Literal["from_left", "from_right", "from_near", "from_above"]
-APPROACHES: tuple[Approach, ...] = ("from_left", "from_right", "from_near", "from_above")
+Approach = Literal["from_left", "from_right", "from_far_left", "from_far_right"]
+APPROACHES: tuple[Approach, ...] = ("from_left", "from_right", "from_far_left", "from_far_right")
+"""Where the hand comes from, seen from the camera; "far" approaches come from the table's far side, toward the
+camera."""
 
 F, T = FingerAngles, ThumbAngles
 OPEN = HandPose({"index": F(8, 4, 12, 6), "middle": F(10, 0, 14, 8), "ring": F(12, -3, 16, 8),
                  "pinky": F(14, -6, 18, 10)}, T(5, 0, 5, 5))
 """A relaxed open hand: fingers slightly bent and fanned."""
-CLOSED_NARROW = HandPose({"index": F(40, 0, 50, 30), "middle": F(47, 0, 55, 33), "ring": F(55, -2, 62, 35),
-                          "pinky": F(60, -4, 65, 37)}, T(15, 0, 10, 40))
-"""Thumb and index pinching an object about 3 cm wide (50th percentile hand)."""
-CLOSED_WIDE = HandPose({"index": F(40, 0, 50, 30), "middle": F(47, 0, 55, 33), "ring": F(55, -2, 62, 35),
-                        "pinky": F(60, -4, 65, 37)}, T(15, -10, 10, 25))
+CLOSED_NARROW = HandPose({"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30),
+                          "pinky": F(48, -4, 52, 30)}, T(15, 0, 25, 40))
+"""Thumb and index pinching an object about 3.5 cm wide (50th percentile hand); the other fingers follow the
+index part of the way."""
+CLOSED_WIDE = HandPose({"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30),
+                        "pinky": F(48, -4, 52, 30)}, T(25, 0, 25, 40))
 """The same grip around an object about 4.7 cm wide."""
 
+ROLL_RANGE_DEG = (-30.0, 90.0)
+"""Roll of the hand about its fingers from palm down (0) to thumb up (90) and a little past palm down: what the
+forearm's pronation and supination reach with some help from the shoulder."""
 FRAMES = 49
 CLOSING_FRAMES = 7
-LIFT_M = 0.12
+LIFT_M = 0.08
 
 
 @dataclass(frozen=True)
@@ -87,17 +93,23 @@ def _ramp(start: float, frames: float) -> np.ndarray:
     return min_jerk((np.arange(FRAMES) - start) / frames)
 
 
-def grasp_rotation(table: Table, approach: Approach, pitch_deg: float, roll_deg: float) -> Rotation:
-    """Hand frame in S at the grasp: fingers along the approach, pitched down by `pitch_deg`; the palm faces down
-    and is rolled by `roll_deg` about the fingers, thumb side up."""
-    heading = {"from_left": table.right, "from_right": -table.right, "from_near": table.forward,
-               "from_above": table.forward}[approach]
-    pitch = np.radians(pitch_deg + (30.0 if approach == "from_above" else 0.0))
+def grasp_rotation(table: Table, approach: Approach, pitch_deg: float, view: np.ndarray, roll_offset_deg: float
+                   ) -> Rotation:
+    """Hand frame in S at the grasp: fingers along the approach, pitched down by `pitch_deg`, and rolled about
+    them so that the back of the hand faces the camera looking along `view` (unit, S), give or take
+    `roll_offset_deg`, within ROLL_RANGE_DEG of palm down."""
+    heading = {"from_left": table.right, "from_right": -table.right,
+               "from_far_left": (table.right - table.forward) / np.sqrt(2),
+               "from_far_right": (-table.right - table.forward) / np.sqrt(2)}[approach]
+    pitch = np.radians(pitch_deg)
     y = np.cos(pitch) * heading - np.sin(pitch) * table.up
     z = -table.up - np.dot(-table.up, y) * y
     z /= np.linalg.norm(z)
-    palm_down = Rotation.from_matrix(np.stack([np.cross(y, z), y, z], axis=1))
-    return Rotation.from_rotvec(np.radians(roll_deg) * y) * palm_down
+    x = np.cross(y, z)
+    # Rolling by r about y turns the palm normal to z cos r + x sin r: furthest along the view at atan2.
+    facing = np.degrees(np.arctan2(np.dot(x, view), np.dot(z, view)))
+    roll = np.clip(facing + roll_offset_deg, *ROLL_RANGE_DEG)
+    return Rotation.from_rotvec(np.radians(roll) * y) * Rotation.from_matrix(np.stack([x, y, z], axis=1))
 
 
 def reach_grasp_lift(grasp_wrist: np.ndarray, grasp: Rotation, start_offset: np.ndarray, table: Table,

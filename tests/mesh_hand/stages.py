@@ -21,7 +21,7 @@ from shared.schemas.common import Intrinsics
 from shared.schemas.stage import HandTruth
 from shared.video import encode_mp4
 from tests.extractor.stub_stages import StubStage
-from tests.mesh_hand.anatomy import HandDimensions, HandSize, hand_dimensions
+from tests.mesh_hand.anatomy import HAND_LENGTH_MM, HandDimensions, HandSize, hand_dimensions
 from tests.mesh_hand.camera_path import CameraMotion, camera_path
 from tests.mesh_hand.kinematics import HandPose, pose_hand
 from tests.mesh_hand.mesh import HandMeshes, Surface, build_hand_meshes, posed_hand
@@ -35,6 +35,7 @@ WIDTH, HEIGHT, FPS = 832, 480, 16.0
 MESH_INTRINSICS = Intrinsics(fx=610.0, fy=610.0, cx=409.0, cy=246.0)
 """The mesh hand's camera: a 69-degree lens with the principal point off centre, unlike the stub's camera."""
 CAMERA_MOTIONS: tuple[CameraMotion, ...] = ("still", "pan", "shake")
+SIZES: tuple[HandSize, ...] = tuple(HAND_LENGTH_MM)
 IN_VIEW_MARGIN_PX = 12
 """Every keypoint of every frame stays this far inside the image."""
 LAYOUT_TRIES = 50
@@ -70,18 +71,23 @@ def _layout(rng: np.random.Generator, dims: HandDimensions, approach: str) -> La
     closed = CLOSED_NARROW.blend(CLOSED_WIDE, rng.uniform())
     pinch = pose_hand(dims, closed).keypoints
     k = MESH_INTRINSICS
-    depth = rng.uniform(0.45, 0.6)
-    target = depth * np.array([(rng.uniform(330, 500) - k.cx) / k.fx, (rng.uniform(250, 320) - k.cy) / k.fy, 1.0])
-    grasp = grasp_rotation(table, approach, rng.uniform(15, 35), rng.uniform(25, 65))
+    depth = rng.uniform(0.4, 0.5)
+    # The hand trails its approach, and its fingers hang below the pinch when they come from the left (the back
+    # of a right hand faces the camera there), above it from the right: the pinch sits where all of that fits.
+    u_lean, v_mid = {"from_left": (1.0, 285), "from_right": (-1.0, 330), "from_far_left": (0.5, 300),
+                     "from_far_right": (-0.5, 320)}[approach]
+    u, v = WIDTH / 2 + u_lean * 100 + rng.uniform(-50, 50), v_mid + rng.uniform(-20, 20)
+    target = depth * np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
+    grasp = grasp_rotation(table, approach, rng.uniform(15, 35), target / np.linalg.norm(target),
+                           rng.uniform(-25, 25))
     middle = (pinch[4] + pinch[8]) / 2
     grasp_wrist = target - grasp.apply(middle)
     heading = grasp.apply([0, 1, 0]) * [1, 0, 1]
-    start = (-heading / np.linalg.norm(heading) * rng.uniform(0.1, 0.16) + table.up * rng.uniform(0.04, 0.08)
-             if approach != "from_above" else table.up * rng.uniform(0.1, 0.14) - table.forward * 0.04)
+    start = -heading / np.linalg.norm(heading) * rng.uniform(0.08, 0.13) + table.up * rng.uniform(0.03, 0.06)
     close_frame = int(rng.integers(24, 31))
     stage1 = reach_grasp_lift(grasp_wrist, grasp, start, table, close_frame, rng)
     open_frame = int(rng.integers(20, 27))
-    retreat = -heading / np.linalg.norm(heading) * 0.1 + table.up * 0.05
+    retreat = -heading / np.linalg.norm(heading) * 0.08 + table.up * 0.04
     stage2 = place_release(stage1, table, retreat, open_frame)
     # The object's x is the pinch axis, its z as near the table's up as that allows.
     x = grasp.apply(pinch[8] - pinch[4])
@@ -149,13 +155,22 @@ def render_mesh_stages(seed: int, size: HandSize, with_release: bool) -> list[St
     approach = APPROACHES[seed % len(APPROACHES)]
     motion = CAMERA_MOTIONS[seed % len(CAMERA_MOTIONS)]
     for _ in range(LAYOUT_TRIES):
-        layout = _layout(rng, dims, approach)
-        first = camera_path(motion, FRAMES, rng)
-        cameras = Rotation.concatenate([first, camera_path(motion, FRAMES, rng, start=first[-1])])
-        if _in_view(dims, layout, cameras):
+        # A draw is kept only if every hand size stays in view, so that the sizes of one seed share their scene.
+        state = rng.bit_generator.state
+        fits = []
+        for other in SIZES:
+            rng.bit_generator.state = state
+            layout = _layout(rng, hand_dimensions(other), approach)
+            first = camera_path(motion, FRAMES, rng)
+            cameras = Rotation.concatenate([first, camera_path(motion, FRAMES, rng, start=first[-1])])
+            fits.append(_in_view(hand_dimensions(other), layout, cameras))
+            if other == size:
+                chosen = layout, cameras, rng.bit_generator.state
+        if all(fits):
+            layout, cameras, rng.bit_generator.state = chosen
             break
     else:
-        raise RuntimeError(f"no layout of seed {seed} keeps the {size} hand in view in {LAYOUT_TRIES} tries")
+        raise RuntimeError(f"no layout of seed {seed} keeps every hand size in view in {LAYOUT_TRIES} tries")
     texture = background(rng, WIDTH, HEIGHT)
     scene_look = look(rng, light_direction(rng, layout.table.up))
     meshes = build_hand_meshes(dims)
