@@ -24,8 +24,8 @@ from services.extractor.keypoints import HandKeypointDetector  # noqa: E402
 from shared.geometry import project  # noqa: E402
 from shared.settings import get_settings  # noqa: E402
 from shared.video import decode_frames  # noqa: E402
-from tests.mesh_hand.stages import CAMERA_MOTIONS, render_mesh_stages  # noqa: E402
 from tests.mesh_hand.motion import APPROACHES  # noqa: E402
+from tests.mesh_hand.stages import CAMERA_MOTIONS, render_mesh_stages  # noqa: E402
 
 
 def main(seeds: int, size: str) -> None:

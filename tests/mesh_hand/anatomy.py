@@ -77,10 +77,6 @@ class HandDimensions:
     finger_radius: dict[str, float]
     thumb_radius: float
 
-    @property
-    def width_scale(self) -> float:
-        return self.breadth / (REFERENCE_BREADTH_MM / 1000)
-
 
 def hand_dimensions(size: HandSize) -> HandDimensions:
     """The rest geometry of a hand of the given population percentile."""

@@ -19,9 +19,9 @@ SHAKE_DEG = 0.25
 SHAKE_SMOOTH_FRAMES = 1.5
 
 
-def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, start: Rotation = Rotation.identity()
+def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, start: Rotation | None = None
                 ) -> Rotation:
-    """(frames,) camera rotations in S, the first one `start`."""
+    """(frames,) camera rotations in S, the first one `start` (identity when None)."""
     turn = np.zeros((frames, 3))
     if motion in ("pan", "shake"):
         direction = np.array([rng.normal(0, 0.4), rng.normal(0, 1.0), 0.0])
@@ -34,4 +34,4 @@ def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, sta
         jitter = gaussian_filter1d(rng.normal(0.0, 1.0, (frames, 3)), SHAKE_SMOOTH_FRAMES, axis=0)
         jitter *= np.radians(SHAKE_DEG) / jitter.std(axis=0)
         turn += jitter - jitter[0]
-    return start * Rotation.from_rotvec(turn)
+    return (Rotation.identity() if start is None else start) * Rotation.from_rotvec(turn)

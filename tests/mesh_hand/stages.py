@@ -25,8 +25,18 @@ from tests.mesh_hand.anatomy import HAND_LENGTH_MM, HandDimensions, HandSize, ha
 from tests.mesh_hand.camera_path import CameraMotion, camera_path
 from tests.mesh_hand.kinematics import HandPose, pose_hand
 from tests.mesh_hand.mesh import HandMeshes, Surface, build_hand_meshes, posed_hand
-from tests.mesh_hand.motion import (APPROACHES, CLOSED_NARROW, CLOSED_WIDE, FRAMES, HandPath, Table, grasp_rotation,
-                                    place_release, reach_grasp_lift)
+from tests.mesh_hand.motion import (
+    APPROACHES,
+    CLOSED_NARROW,
+    CLOSED_WIDE,
+    FRAMES,
+    Approach,
+    HandPath,
+    Table,
+    grasp_rotation,
+    place_release,
+    reach_grasp_lift,
+)
 from tests.mesh_hand.renderer import Look, render
 from tests.mesh_hand.scene import HeldObject, background, held_object, light_direction, look, view_background
 from tests.mesh_hand.truth import depth_png, hand_truth
@@ -49,6 +59,7 @@ CACHE = Path(__file__).resolve().parents[2] / ".cache" / "mesh_hand"
 class Layout:
     """One seed's scene and motion, in the scene frame S."""
 
+    approach: Approach
     table: Table
     closed: HandPose
     stage1: HandPath
@@ -66,7 +77,7 @@ def _project(points: np.ndarray) -> np.ndarray:
                     axis=-1)
 
 
-def _layout(rng: np.random.Generator, dims: HandDimensions, approach: str) -> Layout:
+def _layout(rng: np.random.Generator, dims: HandDimensions, approach: Approach) -> Layout:
     table = Table(pitch_deg=rng.uniform(25, 40))
     closed = CLOSED_NARROW.blend(CLOSED_WIDE, rng.uniform())
     pinch = pose_hand(dims, closed).keypoints
@@ -98,7 +109,7 @@ def _layout(rng: np.random.Generator, dims: HandDimensions, approach: str) -> La
     object_s[:3, :3], object_s[:3, 3] = np.stack([x, np.cross(z, x), z], axis=1), target
     hand_s = stage1.matrices()[close_frame]
     width = np.linalg.norm(pinch[8] - pinch[4]) - 2 * PINCH_CLEARANCE * dims.finger_radius["index"]
-    return Layout(table, closed, stage1, stage2, np.linalg.inv(hand_s) @ object_s, held_object(rng, width),
+    return Layout(approach, table, closed, stage1, stage2, np.linalg.inv(hand_s) @ object_s, held_object(rng, width),
                   close_frame, open_frame)
 
 
@@ -144,7 +155,7 @@ def _render_stage(seed: int, dims: HandDimensions, meshes: HandMeshes, layout: L
         if i == 0:
             depth = frame.hand_depth
     truth = hand_truth(stage, FPS, WIDTH, HEIGHT, MESH_INTRINSICS, np.stack(keypoints), cameras, path.closure,
-                       f"mesh-hand/{'reach-grasp-lift' if stage == 1 else 'place-release'}/{layout.held.kind}")
+                       f"mesh-hand/{'reach-grasp-lift' if stage == 1 else 'place-release'}/{layout.approach}/{layout.held.kind}")
     return StubStage(seed, stage, encode_mp4(np.stack(frames), FPS), truth, depth_png(depth))
 
 

@@ -15,7 +15,7 @@ from tests.extractor.stub_stages import StubStage
 from tests.mesh_hand.anatomy import HAND_LENGTH_MM, hand_dimensions
 from tests.mesh_hand.camera_path import PAN_DEG
 from tests.mesh_hand.kinematics import FINGER_KEYPOINTS, THUMB_KEYPOINTS
-from tests.mesh_hand.motion import CLOSING_FRAMES, CLOSED_NARROW, CLOSED_WIDE, OPEN
+from tests.mesh_hand.motion import CLOSED_NARROW, CLOSED_WIDE, CLOSING_FRAMES, OPEN
 from tests.mesh_hand.stages import make_mesh_stages
 
 PAN_SEED, SHAKE_SEED = 1, 2
