@@ -49,6 +49,19 @@ class Overloaded(LVPError):
     status, title, slug = 503, "Service overloaded", "overloaded"
 
 
+class RequestTimeout(LVPError):
+    """A client too slow to send its request: headers late, or a body below the minimum rate."""
+
+    status, title, slug = 408, "Request timeout", "request-timeout"
+
+
+class ExecutorFailed(LVPError):
+    """The executor raised on a request instead of answering commands or a problem: the request cannot be
+    executed, and the cause is in the executor's log."""
+
+    status, title, slug = 422, "Execution failed", "execution-failed"
+
+
 class JobCanceled(LVPError):
     """Raised inside a job when its plan was canceled; the worker stops the job cleanly."""
 

@@ -56,6 +56,17 @@ class Settings(BaseSettings):
     retention_days: float = Field(30, description="Plan records and artifacts are removed after this many days.")
     max_queue_depth: int = Field(1000, description="Above this many queued planner jobs, POST answers 503.")
     rate_limit_per_minute: int = Field(120, description="POSTs per API key per minute; above it 429.")
+    max_connections: int = Field(
+        1000, ge=1, description="Open connections one gateway process holds; beyond it a new one gets 503."
+    )
+    read_timeout_s: float = Field(
+        10, gt=0, description="Request headers must arrive within this many seconds, and a body must bring "
+        "LVP_MIN_BODY_RATE x this many bytes in each such period; else 408."
+    )
+    min_body_rate: int = Field(16384, ge=1, description="Slowest accepted request body, bytes per second.")
+    redis_pool_size: int = Field(
+        64, ge=1, description="Redis connections per gateway client pool; more concurrent requests wait for one."
+    )
 
     def keys(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]

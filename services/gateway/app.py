@@ -14,11 +14,11 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
+from services.gateway.connections import connect_gateway, connect_gateway_async
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
 from services.gateway.views import plan_json
 from services.gateway.routes import executions, extractions, health, plans, viewer
-from shared.queue import connect, connect_async
 from shared.records import PlanRecords
 from shared.retention import sweep
 from shared.settings import Settings, get_settings
@@ -34,8 +34,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        app.state.redis = connect(settings)
-        app.state.aredis = connect_async(settings)
+        app.state.redis = connect_gateway(settings)
+        app.state.aredis = connect_gateway_async(settings)
+        app.state.answers = connect_gateway(settings, command_timeout_s=executions.ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
         tasks = [asyncio.create_task(_sweep_forever(app, settings)),
@@ -45,6 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
         app.state.redis.close()
+        app.state.answers.close()
         await app.state.aredis.aclose()
 
     app = FastAPI(title="Large Video Planner", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)

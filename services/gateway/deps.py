@@ -32,6 +32,11 @@ async def get_redis(request: Request) -> Redis:
     return request.app.state.redis
 
 
+async def get_answers(request: Request) -> Redis:
+    """The client that waits on executor answers (blocking reads of up to ANSWER_TIMEOUT_S)."""
+    return request.app.state.answers
+
+
 async def get_records(request: Request) -> PlanRecords:
     return request.app.state.records
 
@@ -42,6 +47,7 @@ async def get_store(request: Request) -> LocalStore:
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RedisDep = Annotated[Redis, Depends(get_redis)]
+AnswersDep = Annotated[Redis, Depends(get_answers)]
 RecordsDep = Annotated[PlanRecords, Depends(get_records)]
 StoreDep = Annotated[LocalStore, Depends(get_store)]
 

@@ -12,9 +12,9 @@ from fastapi.responses import JSONResponse
 from redis import Redis
 from rq.job import Job
 
-from services.gateway.deps import PlanDep, RedisDep, StoreDep
+from services.gateway.deps import AnswersDep, PlanDep, RedisDep, StoreDep
 from services.gateway.routes.plans import ERRORS
-from shared.errors import Conflict, Overloaded, Relayed
+from shared.errors import Conflict, ExecutorFailed, Overloaded, Relayed
 from shared.queue import queue
 from shared.schemas.commands import ExecutionOptions, ExecutionRequest, RobotCommands
 
@@ -23,23 +23,27 @@ ANSWER_TIMEOUT_S = 30
 RESPONSES = {**ERRORS, 409: ERRORS[422], 503: ERRORS[422]}
 
 
-def _ask_executor(redis: Redis, func: str, *args: object) -> dict:
-    job: Job = queue("executor", redis).enqueue_call(func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60,
-                                                     failure_ttl=3600)
+def _ask_executor(answers: Redis, func: str, *args: object) -> dict:
+    """The executor's answer; `answers` is the client whose reads outlast ANSWER_TIMEOUT_S."""
+    job: Job = queue("executor", answers).enqueue_call(func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60,
+                                                       failure_ttl=3600)
     result = job.latest_result(timeout=ANSWER_TIMEOUT_S)
     if result is None:
         job.cancel()
         raise Overloaded(f"no executor answered within {ANSWER_TIMEOUT_S} s; try again", retry_after=10)
     if result.type != result.Type.SUCCESSFUL:
-        raise Overloaded("the executor failed; the error was logged", retry_after=10)
+        # The job raised (or was stopped) on this request: retrying it would fail again, so no 503.
+        cause = (result.exc_string or "").strip().splitlines()[-1:] or ["stopped"]
+        raise ExecutorFailed(f"the executor could not compute commands for this request "
+                             f"({cause[0].split(':')[0]}); the error was logged")
     return result.return_value
 
 
 @router.post("/v1/executions", response_model=RobotCommands, responses=RESPONSES)
-async def create_execution(request: ExecutionRequest, redis: RedisDep) -> JSONResponse:
+async def create_execution(request: ExecutionRequest, answers: AnswersDep) -> JSONResponse:
     """Robot commands for a hand trajectory (lvp.hand_trajectory/v1) on a robot, with optional calibration and
     the robot's current configuration."""
-    answer = await run_in_threadpool(_ask_executor, redis, "services.executor.jobs.execute_document",
+    answer = await run_in_threadpool(_ask_executor, answers, "services.executor.jobs.execute_document",
                                      request.model_dump(mode="json", by_alias=True))
     if "problem" in answer:
         raise Relayed({**answer["problem"], "report": answer.get("commands")})
@@ -47,14 +51,14 @@ async def create_execution(request: ExecutionRequest, redis: RedisDep) -> JSONRe
 
 
 @router.post("/v1/plans/{id}/executions", response_model=RobotCommands, responses=RESPONSES)
-async def create_plan_execution(plan: PlanDep, store: StoreDep, redis: RedisDep,
+async def create_plan_execution(plan: PlanDep, store: StoreDep, redis: RedisDep, answers: AnswersDep,
                                 request: ExecutionOptions = Body()) -> JSONResponse:
     """Execute the plan's trajectory again (e.g. with a new calibration); stored as executions/<n>/commands.json."""
     if "trajectory.json" not in plan.artifacts:
         raise Conflict(f"plan {plan.spec.id} has no trajectory yet (status {plan.status})")
     number = await run_in_threadpool(redis.incr, f"lvp:plan:{plan.spec.id}:executions")
     name = f"executions/{number}/commands.json"
-    answer = await run_in_threadpool(_ask_executor, redis, "services.executor.jobs.execute_for_plan",
+    answer = await run_in_threadpool(_ask_executor, answers, "services.executor.jobs.execute_for_plan",
                                      plan.spec.id, name, request.model_dump(mode="json"))
     document = store.get(plan.spec.id, name) if answer.get("artifact") else None
     headers = {"Location": f"/v1/plans/{plan.spec.id}/artifacts/{name}"} if document else None
