@@ -14,9 +14,11 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
+from services.gateway.body_limit import BodyLimit
 from services.gateway.connections import connect_gateway, connect_gateway_async
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
+from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from services.gateway.views import plan_json
 from services.gateway.routes import executions, extractions, health, plans, viewer
 from shared.records import PlanRecords
@@ -26,6 +28,9 @@ from shared.store import open_store
 
 log = logging.getLogger("lvp.gateway")
 SWEEP_INTERVAL_S = 3600
+BODY_LIMITS = {("POST", "/v1/plans"): MAX_PLAN_FORM_BYTES, ("POST", "/v1/extractions"): MAX_EXTRACTION_FORM_BYTES,
+               ("POST", "/v1/executions"): executions.MAX_REQUEST_BYTES}
+"""Routes that take more than body_limit.DEFAULT_LIMIT_BYTES."""
 DESCRIPTION = "Image + instruction -> video plan of a hand doing the task -> hand trajectory -> robot commands."
 
 
@@ -54,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = settings.keys()
     app.state.store = open_store(settings.store)
     problems.install(app)
+    app.add_middleware(BodyLimit, limits=BODY_LIMITS)
     app.include_router(health.router)
     app.include_router(plans.router)
     app.include_router(extractions.router)

@@ -9,7 +9,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
 
-from shared.errors import LVPError
+from services.gateway.body_limit import BodyTooLarge
+from shared.errors import LVPError, PayloadTooLarge
 from shared.schemas.common import Problem
 
 log = logging.getLogger("lvp.gateway")
@@ -40,6 +41,10 @@ def _http_error(request: Request, exc: HTTPException) -> JSONResponse:
                                     instance=request.url.path), getattr(exc, "headers", None))
 
 
+def _body_too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
+    return _lvp_error(request, PayloadTooLarge(str(exc.detail)))
+
+
 def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = [{"field": ".".join(str(p) for p in e["loc"]), "message": e["msg"]} for e in exc.errors()]
     return problem_response(Problem(type="/problems/invalid-input", title="Invalid input", status=422,
@@ -63,6 +68,7 @@ def _unexpected(request: Request, exc: Exception) -> JSONResponse:
 def install(app: FastAPI) -> None:
     app.add_exception_handler(LVPError, _lvp_error)  # type: ignore[arg-type]
     app.add_exception_handler(HTTPException, _http_error)  # type: ignore[arg-type]
+    app.add_exception_handler(BodyTooLarge, _body_too_large)  # type: ignore[arg-type]
     app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
     app.add_exception_handler(RedisConnectionError, _redis_down)
     app.add_exception_handler(RedisTimeoutError, _redis_down)

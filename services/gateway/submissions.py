@@ -11,6 +11,7 @@ from fastapi import Request
 from pydantic import BaseModel, ValidationError
 from starlette.datastructures import FormData, UploadFile
 
+from services.gateway.body_limit import BodyTooLarge
 from services.gateway.images import MAX_IMAGE_BYTES, check_size
 from services.gateway.videos import MAX_VIDEO_BYTES
 from shared.errors import BadRequest, InvalidInput, PayloadTooLarge, UnsupportedMedia
@@ -61,16 +62,9 @@ def _media_type(request: Request) -> str:
     return request.headers.get("content-type", "").split(";")[0].strip().lower()
 
 
-def _check_length(request: Request, limit: int) -> None:
-    header = request.headers.get("content-length")
-    if header is not None and header.isdigit() and int(header) > limit:
-        raise PayloadTooLarge(f"request body is {int(header) / 2**20:.1f} MiB; at most {limit / 2**20:.0f} MiB")
-
-
 async def read_plan_submission(request: Request) -> Submission:
     media = _media_type(request)
     if media == "multipart/form-data":
-        _check_length(request, MAX_PLAN_FORM_BYTES)
         form = await _form(request)
         image = await _file(form, "image", MAX_IMAGE_BYTES, required=True)
         depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
@@ -79,7 +73,6 @@ async def read_plan_submission(request: Request) -> Submission:
         assert image is not None
         return Submission(image=image, instructions=parsed.instruction, options=parsed.options(), depth=depth)
     if media == "application/json":
-        _check_length(request, MAX_JSON_BYTES)
         return await _from_json(request)
     raise UnsupportedMedia(f"send multipart/form-data or application/json, not {media or 'no content type'}")
 
@@ -88,7 +81,6 @@ async def read_extraction_submission(request: Request) -> ExtractionSubmission:
     media = _media_type(request)
     if media != "multipart/form-data":
         raise UnsupportedMedia(f"send multipart/form-data with a video file, not {media or 'no content type'}")
-    _check_length(request, MAX_EXTRACTION_FORM_BYTES)
     form = await _form(request)
     video = await _file(form, "video", MAX_VIDEO_BYTES, required=True)
     depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
@@ -100,6 +92,8 @@ async def read_extraction_submission(request: Request) -> ExtractionSubmission:
 async def _form(request: Request) -> FormData:
     try:
         return await request.form(max_files=4, max_fields=64)
+    except BodyTooLarge:
+        raise
     except Exception as exc:  # starlette raises several types for a malformed body; all are the client's fault
         raise BadRequest(f"malformed multipart body: {exc}") from None
 
@@ -152,10 +146,18 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number")
 
 
+async def _json_body(request: Request) -> bytes:
+    """The body, counted as it arrives: a JSON body has a lower limit than the route's multipart one."""
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_JSON_BYTES:
+            raise PayloadTooLarge(f"a JSON request body is at most {MAX_JSON_BYTES / 2**20:.1f} MiB")
+    return bytes(body)
+
+
 async def _from_json(request: Request) -> Submission:
-    body = await request.body()
-    if len(body) > MAX_JSON_BYTES:
-        raise PayloadTooLarge(f"request body is {len(body) / 2**20:.1f} MiB; at most {MAX_JSON_BYTES / 2**20:.0f} MiB")
+    body = await _json_body(request)
     try:
         payload = json.loads(body, parse_constant=_reject_constant)
     except ValueError as exc:

@@ -20,6 +20,8 @@ from shared.schemas.commands import ExecutionOptions, ExecutionRequest, RobotCom
 
 router = APIRouter(tags=["executions"])
 ANSWER_TIMEOUT_S = 30
+MAX_REQUEST_BYTES = 16 * 1024 * 1024
+"""A trajectory of the longest video an extraction accepts (2000 frames) is about 6 MiB of JSON."""
 RESPONSES = {**ERRORS, 409: ERRORS[422], 503: ERRORS[422]}
 
 
