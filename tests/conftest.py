@@ -14,6 +14,7 @@ from redis import Redis
 
 from cli.stack import EmbeddedRedis, Stack, free_port
 from services.gateway.app import create_app
+from services.gateway.server import config as server_config
 from shared.settings import Settings
 
 API_KEY = "test-key-1"
@@ -52,8 +53,8 @@ class Gateway:
         self.port = port or free_port()
         self.wait_for_updates = wait_for_updates
         self._app = create_app(settings)
-        self.server = uvicorn.Server(uvicorn.Config(self._app, host="127.0.0.1", port=self.port,
-                                                    log_level="warning", timeout_graceful_shutdown=1))
+        self.server = uvicorn.Server(server_config(self._app, settings, host="127.0.0.1", port=self.port,
+                                                   timeout_graceful_shutdown=1))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     @property
