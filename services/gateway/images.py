@@ -14,6 +14,8 @@ from shared.schemas.common import ImageTransform
 
 MAX_IMAGE_BYTES = 20 * 1024 * 1024
 MAX_PIXELS = 40_000_000
+MIN_SIDE = 32
+"""Pixels; a smaller image scaled up to the planner frame (26x or more) shows the planner nothing to plan on."""
 FORMATS = ("PNG", "JPEG", "WEBP")
 WIDTH, HEIGHT = 832, 480
 
@@ -44,6 +46,8 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         raise PayloadTooLarge(
             f"image is {width}x{height} ({width * height / 1e6:.0f} megapixels); at most {MAX_PIXELS // 10**6}"
         )
+    if min(width, height) < MIN_SIDE:
+        raise InvalidInput(f"image is {width}x{height}; at least {MIN_SIDE} pixels a side")
     scale = max(WIDTH / width, HEIGHT / height)
     size = (math.ceil(width * scale), math.ceil(height * scale))
     offset = ((size[0] - WIDTH) // 2, (size[1] - HEIGHT) // 2)

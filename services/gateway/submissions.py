@@ -7,6 +7,7 @@ import re
 from dataclasses import dataclass
 from typing import TypeVar
 
+import numpy as np
 from fastapi import Request
 from pydantic import BaseModel, ValidationError
 from starlette.datastructures import FormData, UploadFile
@@ -24,6 +25,9 @@ MAX_DEPTH_BYTES = MAX_IMAGE_BYTES
 MAX_PLAN_FORM_BYTES = MAX_IMAGE_BYTES + MAX_DEPTH_BYTES + 1024 * 1024
 MAX_EXTRACTION_FORM_BYTES = MAX_VIDEO_BYTES + MAX_DEPTH_BYTES + 1024 * 1024
 MAX_JSON_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 1024 * 1024
+ROTATION_TOLERANCE = 1e-3
+"""Largest |M^T M - I| (max entry) and |det M - 1| of a calibration rotation: the executor's
+(services/executor/alignment.py), checked here so that a plan is refused at once instead of failing at its end."""
 
 
 class FieldErrors(InvalidInput):
@@ -71,7 +75,8 @@ async def read_plan_submission(request: Request) -> Submission:
         parsed = _validate(PlanForm, {"instruction": form.getlist("instruction"),
                                       **_text_fields(form, skip=("image", "depth", "instruction"))})
         assert image is not None
-        return Submission(image=image, instructions=parsed.instruction, options=parsed.options(), depth=depth)
+        return Submission(image=image, instructions=parsed.instruction, options=_checked(parsed.options()),
+                          depth=depth)
     if media == "application/json":
         return await _from_json(request)
     raise UnsupportedMedia(f"send multipart/form-data or application/json, not {media or 'no content type'}")
@@ -86,7 +91,7 @@ async def read_extraction_submission(request: Request) -> ExtractionSubmission:
     depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
     parsed = _validate(ExtractionForm, _text_fields(form, skip=("video", "depth")))
     assert video is not None
-    return ExtractionSubmission(video=video, options=PlanOptions(**parsed.model_dump()), depth=depth)
+    return ExtractionSubmission(video=video, options=_checked(PlanOptions(**parsed.model_dump())), depth=depth)
 
 
 async def _form(request: Request) -> FormData:
@@ -135,9 +140,32 @@ def _validate(model: type[M], fields: dict[str, object]) -> M:
         raise field_errors(exc) from None
 
 
-def _parse_json_field(key: str, text: str) -> object:
+def _checked(options: PlanOptions) -> PlanOptions:
+    """`options`, once its calibration (if any) is a rotation."""
+    if options.calibration is None:
+        return options
+    m = np.asarray(options.calibration.rotation)
+    with np.errstate(all="ignore"):  # entries near 1e308 overflow to inf, which fails the test as it should
+        orthonormality, det = float(np.abs(m.T @ m - np.eye(3)).max()), float(np.linalg.det(m))
+    if not orthonormality <= ROTATION_TOLERANCE or not abs(det - 1.0) <= ROTATION_TOLERANCE:
+        raise FieldErrors([{"field": "calibration.rotation",
+                            "message": f"must be a rotation matrix (orthonormal, det +1): |M^T M - I| = "
+                                       f"{orthonormality:.3g}, det = {det:.6g}"}])
+    return options
+
+
+def _loads(text: str | bytes) -> object:
+    """JSON with numbers only where numbers are (no NaN or Infinity); ValueError for anything else, a nesting too
+    deep to parse included."""
     try:
         return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
+def _parse_json_field(key: str, text: str) -> object:
+    try:
+        return _loads(text)
     except ValueError as exc:
         raise FieldErrors([{"field": key, "message": f"is not valid JSON ({exc})"}]) from None
 
@@ -159,12 +187,12 @@ async def _json_body(request: Request) -> bytes:
 async def _from_json(request: Request) -> Submission:
     body = await _json_body(request)
     try:
-        payload = json.loads(body, parse_constant=_reject_constant)
+        payload = _loads(body)
     except ValueError as exc:
         raise BadRequest(f"body is not valid JSON ({exc})") from None
     parsed = _validate(PlanRequest, payload)
     return Submission(image=_decode_data_uri(parsed.image), instructions=parsed.instructions(),
-                      options=parsed.options())
+                      options=_checked(parsed.options()))
 
 
 def _decode_data_uri(uri: str) -> bytes:

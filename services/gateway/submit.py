@@ -47,10 +47,10 @@ async def accept(request: Request, response: Response, fingerprint: str, build: 
         claim = await run_in_threadpool(idempotency.claim, redis, owner, header, fingerprint)
         if claim.plan_id is not None and (earlier := records.get(claim.plan_id)) is not None:
             return _accepted(response, earlier)
-    spec = build()
     try:
+        spec = build()
         record = await run_in_threadpool(_store_and_enqueue, spec, inputs, settings, records, store, redis)
-    except BaseException:
+    except BaseException:  # whatever the error, a 500 included, a retry with the same key must not wait for it
         if claim is not None:
             idempotency.release(redis, claim)
         raise

@@ -3,7 +3,7 @@
 import math
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 Robot = Literal["franka_panda", "g1_inspire", "none"]
 HandSide = Literal["right", "left"]
@@ -15,7 +15,15 @@ def _finite(value: float) -> float:
     return value
 
 
-Finite = Annotated[float, AfterValidator(_finite)]
+def not_bool(value: object) -> object:
+    # JSON's true/false would otherwise be read as 1/0 where a number goes.
+    if isinstance(value, bool):
+        raise ValueError(f"must be a number, got {str(value).lower()}")
+    return value
+
+
+Finite = Annotated[float, BeforeValidator(not_bool), AfterValidator(_finite)]
+Integer = Annotated[int, BeforeValidator(not_bool)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[Finite], Field(min_length=4, max_length=4, description="w, x, y, z; unit norm")]
 Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]

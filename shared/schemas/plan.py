@@ -1,12 +1,14 @@
 """The plan: what a client asks for (`PlanOptions`, `PlanRequest`), what the gateway stores once (`PlanSpec`),
 what workers update as they run (`JobState`), and what a client reads back (`Plan`)."""
 
+import unicodedata
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator
+from pydantic import AfterValidator, BeforeValidator, Field, field_validator
 
-from shared.schemas.common import Calibration, Contract, Finite, HandSide, ImageTransform, Intrinsics, Problem, Robot
+from shared.schemas.common import (Calibration, Contract, Finite, HandSide, ImageTransform, Integer, Intrinsics,
+                                   Problem, Robot, not_bool)
 
 Status = Literal["queued", "running", "succeeded", "failed", "canceled"]
 Phase = Literal["queued", "planning", "extracting", "executing", "done"]
@@ -15,18 +17,30 @@ TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
 HISTORY_FRAMES = (1, 5, 9, 13, 17, 21)
 MAX_STAGES = 8
 MAX_INSTRUCTION_CHARS = 1000
-Instruction = Annotated[str, Field(min_length=1, max_length=MAX_INSTRUCTION_CHARS)]
+
+
+def _plain_text(value: str) -> str:
+    if not value.strip():
+        raise ValueError("must not be blank")
+    control = next((c for c in value if unicodedata.category(c) == "Cc"), None)
+    if control is not None:
+        raise ValueError(f"must not contain control characters, got U+{ord(control):04X}")
+    return value
+
+
+Instruction = Annotated[str, Field(min_length=1, max_length=MAX_INSTRUCTION_CHARS), AfterValidator(_plain_text)]
 
 
 class PlanOptions(Contract):
     """Everything about a plan besides its image and instructions. Defaults follow the reference implementation."""
 
     robot: Robot = "franka_panda"
-    seed: int | None = Field(None, ge=0, le=2**32 - 1, description="Sampling seed; drawn by the gateway when absent.")
-    steps: int = Field(40, ge=1, le=200, description="Denoising steps per stage.")
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1), BeforeValidator(not_bool)] | None = Field(
+        None, description="Sampling seed; drawn by the gateway when absent.")
+    steps: Integer = Field(40, ge=1, le=200, description="Denoising steps per stage.")
     text_guidance: Finite = Field(2.0, ge=0, le=20, description="Text CFG weight w_text.")
     history_guidance: Finite = Field(1.5, ge=0, le=20, description="History guidance weight w_hist.")
-    history_frames: int = Field(1, description="Frames of the previous stage a stage conditions on: 1, 5, ..., 21.")
+    history_frames: Integer = Field(1, description="Frames of the previous stage a stage conditions on: 1, 5, ..., 21.")
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the uploaded image, pixels.")
     calibration: Calibration | None = Field(None, description="Camera-to-robot transform; default: robot profile's.")
     hand: HandSide = Field("right", description="Which hand the extractor tracks.")

@@ -5,6 +5,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from pydantic import ValidationError
 
 from services.gateway.admission import admit
 from services.gateway.deps import CallerDep, PlanDep, RecordsDep, RedisDep, SettingsDep, StoreDep
@@ -12,14 +13,14 @@ from services.gateway.idempotency import fingerprint
 from services.gateway.images import depth_png, to_planner_frame
 from services.gateway.openapi_bodies import PLAN_REQUEST_BODY
 from services.gateway.routes.resources import ERRORS, problems, read_routes
-from services.gateway.submissions import read_plan_submission
+from services.gateway.submissions import FieldErrors, read_plan_submission
 from services.gateway.submit import accept
 from services.gateway.views import plan_view
 from shared.geometry import default_intrinsics
 from shared.ids import new_id
 from shared.queue import plan_chain
 from shared.records import now
-from shared.schemas.common import Intrinsics
+from shared.schemas.common import ImageTransform, Intrinsics
 from shared.schemas.plan import Plan, PlanPage, PlanSpec
 
 router = APIRouter(prefix="/v1/plans", tags=["plans"])
@@ -40,15 +41,14 @@ async def create_plan(request: Request, response: Response, caller: CallerDep, s
         size = (transform.original_width, transform.original_height)
         inputs["depth.png"] = await run_in_threadpool(depth_png, submission.depth, size, transform)
     options = submission.options
+    intrinsics = _planner_intrinsics(options.intrinsics, transform)
 
     def build() -> PlanSpec:
         seeded = options if options.seed is not None else options.model_copy(
             update={"seed": secrets.randbelow(2**32)})
         return PlanSpec(
             id=new_id("pl"), owner=caller.owner, created_at=now(), instructions=submission.instructions,
-            options=seeded, image=transform,
-            intrinsics=transform.map_intrinsics(options.intrinsics) if options.intrinsics
-            else Intrinsics(**default_intrinsics(transform.width, transform.height)),
+            options=seeded, image=transform, intrinsics=intrinsics,
             intrinsics_source="request" if options.intrinsics else "default",
             jobs=plan_chain(len(submission.instructions), options.robot),
         )
@@ -56,6 +56,17 @@ async def create_plan(request: Request, response: Response, caller: CallerDep, s
     key = fingerprint(submission.image, submission.depth or b"", *submission.instructions,
                       options.model_dump_json())
     return await accept(request, response, key, build, inputs, settings, records, store, redis, caller.owner)
+
+
+def _planner_intrinsics(given: Intrinsics | None, transform: ImageTransform) -> Intrinsics:
+    """Intrinsics of the planner frame: the request's mapped onto it, else the default."""
+    if given is None:
+        return Intrinsics(**default_intrinsics(transform.width, transform.height))
+    try:
+        return transform.map_intrinsics(given)
+    except ValidationError:
+        raise FieldErrors([{"field": "intrinsics", "message": f"scaled by {transform.scale:.4g} onto the "
+                            f"{transform.width}x{transform.height} planner frame, they are not finite"}]) from None
 
 
 @router.get("", response_model=PlanPage, responses=ERRORS)

@@ -1,0 +1,95 @@
+"""Bad input that used to get through (a 202 for a plan bound to fail, or a 500): each is a 4xx problem detail now,
+with nothing stored or enqueued, and an Idempotency-Key used on it is free again at once."""
+
+import base64
+import json
+import time
+
+import httpx
+import pytest
+from redis import Redis
+
+from shared.settings import Settings
+from tests.gateway.test_plan_validation import TEXT, assert_nothing_happened, image, post
+from tests.images import scene
+
+TINY = scene(64, 48)
+OVERFLOWING = json.dumps({"fx": 1e308, "fy": 1e308, "cx": -1e308, "cy": 24})
+DEEP = "[" * 10_000 + "]" * 10_000
+NOT_A_ROTATION = json.dumps({"rotation": [[2, 0, 0], [0, 2, 0], [0, 0, 2]], "translation": [0, 0, 0]})
+REFLECTION = json.dumps({"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]})
+
+MULTIPART = {
+    "intrinsics that overflow on the planner frame": lambda: (image(TINY), TEXT + [("intrinsics", OVERFLOWING)]),
+    "10000-deep calibration": lambda: (image(), TEXT + [("calibration", DEEP)]),
+    "1x1 image": lambda: (image(scene(1, 1, "PNG"), "dot.png"), TEXT),
+    "whitespace-only instruction": lambda: (image(), [("instruction", " \t ")]),
+    "NUL in the instruction": lambda: (image(), [("instruction", "pick up\x00 the cup")]),
+    "bell in the instruction": lambda: (image(), [("instruction", "pick up the cup\x07")]),
+    "calibration that scales": lambda: (image(), TEXT + [("calibration", NOT_A_ROTATION)]),
+    "calibration that reflects": lambda: (image(), TEXT + [("calibration", REFLECTION)]),
+}
+
+
+@pytest.mark.parametrize("case", list(MULTIPART))
+def test_bad_multipart_plan_is_422(api: httpx.Client, redis: Redis, settings: Settings, case: str) -> None:
+    files, data = MULTIPART[case]()
+    response = post(api, files=files, data=data)
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    assert_nothing_happened(redis, settings)
+
+
+def data_uri(content: bytes = TINY) -> str:
+    return "data:image/jpeg;base64," + base64.b64encode(content).decode()
+
+
+JSON_BODIES = {
+    "steps true": {"steps": True},
+    "seed false": {"seed": False},
+    "text_guidance true": {"text_guidance": True},
+    "history_frames true": {"history_frames": True},
+    "intrinsics with a boolean": {"intrinsics": {"fx": True, "fy": 500, "cx": 32, "cy": 24}},
+    "calibration with booleans": {"calibration": {"rotation": [[True, 0, 0], [0, True, 0], [0, 0, True]]}},
+    "calibration that scales": {"calibration": json.loads(NOT_A_ROTATION)},
+    "blank instruction": {"instruction": "   "},
+}
+
+
+@pytest.mark.parametrize("case", list(JSON_BODIES))
+def test_bad_json_plan_is_422(api: httpx.Client, redis: Redis, settings: Settings, case: str) -> None:
+    body = {"image": data_uri(), "instruction": "pick up the cup", **JSON_BODIES[case]}
+    response = api.post("/v1/plans", json=body)
+    assert response.status_code == 422, response.text
+    assert_nothing_happened(redis, settings)
+
+
+def test_deeply_nested_json_body_is_400(api: httpx.Client, redis: Redis, settings: Settings) -> None:
+    text = '{"image": "x", "instruction": "a", "calibration": ' + DEEP + "}"
+    response = api.post("/v1/plans", content=text, headers={"Content-Type": "application/json"})
+    assert response.status_code == 400, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    assert_nothing_happened(redis, settings)
+
+
+def test_extraction_with_a_calibration_that_is_no_rotation_is_422(api: httpx.Client, redis: Redis,
+                                                                  settings: Settings) -> None:
+    parts = [("video", ("a.mp4", b"\0\0\0\x18ftypisom" + b"\0" * 64, "video/mp4")),
+             ("calibration", (None, NOT_A_ROTATION))]
+    response = api.post("/v1/extractions", files=parts)
+    assert response.status_code == 422, response.text
+    assert response.json()["errors"][0]["field"] == "calibration.rotation"
+    assert_nothing_happened(redis, settings)
+
+
+def test_a_refused_request_frees_its_idempotency_key_at_once(api: httpx.Client, redis: Redis,
+                                                            settings: Settings) -> None:
+    files, data = MULTIPART["intrinsics that overflow on the planner frame"]()
+    parts = files + [(key, (None, value)) for key, value in data]
+    for _ in range(2):
+        started = time.monotonic()
+        response = api.post("/v1/plans", files=parts, headers={"Idempotency-Key": "overflow-1"})
+        assert response.status_code == 422, response.text
+        assert time.monotonic() - started < 2
+    assert not redis.keys("lvp:idem:*")
+    assert_nothing_happened(redis, settings)
