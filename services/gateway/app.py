@@ -15,6 +15,7 @@ from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
 from services.gateway.body_limit import BodyLimit
+from services.gateway.head import HeadAsGet
 from services.gateway.connections import connect_gateway, connect_gateway_async
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
@@ -60,6 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.store = open_store(settings.store)
     problems.install(app)
     app.add_middleware(BodyLimit, limits=BODY_LIMITS)
+    app.add_middleware(HeadAsGet)
     app.include_router(health.router)
     app.include_router(plans.router)
     app.include_router(extractions.router)

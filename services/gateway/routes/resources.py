@@ -6,6 +6,7 @@ from fastapi import APIRouter, Path, Request, Response
 from fastapi.responses import FileResponse, StreamingResponse
 
 from services.gateway import events
+from services.gateway.artifact_response import ArtifactResponse
 from services.gateway.deps import RecordsDep, RedisDep, StoreDep, load_record
 from services.gateway.views import plan_view
 from shared.errors import Conflict, NotFound
@@ -28,11 +29,11 @@ def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
     return {**ERRORS, **{code: ERRORS[422] for code in codes}}
 
 
-def _artifact(record: PlanRecord, store: LocalStore, name: str) -> FileResponse:
+def _artifact(record: PlanRecord, store: LocalStore, name: str) -> ArtifactResponse:
     check_name(name)
     if name not in record.artifacts:
         raise NotFound(f"{record.spec.kind} {record.spec.id} has no artifact {name!r} (yet)")
-    return FileResponse(store.path(record.spec.id, name), media_type=content_type(name))
+    return ArtifactResponse(store.path(record.spec.id, name), media_type=content_type(name))
 
 
 def read_routes(dependency: Any, what: str) -> APIRouter:
