@@ -16,8 +16,10 @@ $(STAMP): requirements/*.txt pyproject.toml
 
 setup: $(STAMP)
 
+# Anonymous only without API keys, unless LVP_ALLOW_ANONYMOUS asks for it.
 serve: $(STAMP)
-	LVP_ALLOW_ANONYMOUS=$${LVP_ALLOW_ANONYMOUS:-true} $(VENV)/bin/lvp serve
+	LVP_ALLOW_ANONYMOUS=$${LVP_ALLOW_ANONYMOUS:-$$(test -n "$$LVP_API_KEYS" && echo false || echo true)} \
+		$(VENV)/bin/lvp serve
 
 demo: $(STAMP)
 	LVP_ALLOW_ANONYMOUS=true $(VENV)/bin/lvp demo --out out
