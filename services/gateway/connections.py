@@ -1,9 +1,11 @@
 """The gateway's Redis clients: bounded pools that make a burst of requests wait for a connection instead of
-failing, and timeouts short enough that every request answers within about a second when Redis is down.
+failing, and timeouts short enough that every request answers within 2 s when Redis is down or hung.
 
 Workers retry Redis for about a minute (`shared.queue.connect`), to ride out a restart; a request must not wait
 that long: its client retries a refused connection once, then the request answers 503 with Retry-After.
 """
+
+from typing import Any
 
 from redis import BlockingConnectionPool, Redis
 from redis.asyncio import BlockingConnectionPool as AsyncBlockingConnectionPool
@@ -27,10 +29,14 @@ RETRIES = 1
 closed since its last use is replaced without an error."""
 
 
-def _options(settings: Settings, command_timeout_s: float) -> dict[str, object]:
+def _url(settings: Settings) -> str:
     if not settings.redis_url:
         raise RuntimeError("LVP_REDIS_URL is not set (`lvp serve` sets it to an embedded Redis)")
-    return {"url": settings.redis_url, "max_connections": settings.redis_pool_size, "timeout": POOL_WAIT_S,
+    return settings.redis_url
+
+
+def _pool_options(settings: Settings, command_timeout_s: float) -> dict[str, Any]:
+    return {"max_connections": settings.redis_pool_size, "timeout": POOL_WAIT_S,
             "socket_connect_timeout": CONNECT_TIMEOUT_S, "socket_timeout": command_timeout_s,
             "health_check_interval": HEALTH_CHECK_S}
 
@@ -39,12 +45,13 @@ def connect_gateway(settings: Settings, command_timeout_s: float = COMMAND_TIMEO
     """The blocking client of the routes that run in the thread pool (submissions, lists, cancel, readiness).
     `command_timeout_s` is longer only for a client that waits on blocking reads (executor answers)."""
     retry = Retry(ExponentialBackoff(cap=0.2, base=0.05), retries=RETRIES, supported_errors=(ConnectionError,))
-    return Redis(connection_pool=BlockingConnectionPool.from_url(retry=retry,
-                                                                 **_options(settings, command_timeout_s)))
+    pool = BlockingConnectionPool.from_url(_url(settings), retry=retry, **_pool_options(settings, command_timeout_s))
+    return Redis(connection_pool=pool)
 
 
 def connect_gateway_async(settings: Settings) -> AsyncRedis:
     """The event loop's client: status reads, event streams and the record cache's update subscription."""
     retry = AsyncRetry(ExponentialBackoff(cap=0.2, base=0.05), retries=RETRIES, supported_errors=(ConnectionError,))
-    return AsyncRedis(connection_pool=AsyncBlockingConnectionPool.from_url(
-        retry=retry, **_options(settings, COMMAND_TIMEOUT_S)))
+    pool = AsyncBlockingConnectionPool.from_url(_url(settings), retry=retry,
+                                                **_pool_options(settings, COMMAND_TIMEOUT_S))
+    return AsyncRedis(connection_pool=pool)

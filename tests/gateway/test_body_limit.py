@@ -95,8 +95,8 @@ def test_a_small_content_length_on_a_chunked_body_does_not_hide_it(gateway: Gate
     """Content-Length: 100 and Transfer-Encoding: chunked at once: either the framing is refused, or the body is
     counted as it comes; never read to its end past the limit."""
     head = _head("/v1/plans", "application/json", "Content-Length: 100\r\nTransfer-Encoding: chunked")
-    status, headers, body, sent = send_until_answered(gateway.url, head, [b'{"image": "', b"A" * CHUNK],
-                                                      chunked=True, most=4 * MAX_PLAN_FORM_BYTES)
+    status, headers, _, sent = send_until_answered(gateway.url, head, [b'{"image": "', b"A" * CHUNK],
+                                                   chunked=True, most=4 * MAX_PLAN_FORM_BYTES)
     assert status in (400, 413) and sent <= MAX_JSON_BYTES + SLACK, (status, sent)
     assert headers["content-type"].startswith("application/problem+json")
 

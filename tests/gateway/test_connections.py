@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
+
 from cli.stack import free_port
 from shared.ids import new_id
 from shared.settings import Settings
