@@ -65,6 +65,17 @@ class Settings(BaseSettings):
         512, ge=0, description="Below this much free space on the artifact store, MiB, /readyz is unready and POST "
         "answers 507."
     )
+    max_connections: int = Field(
+        1000, ge=1, description="Open connections one gateway process holds; beyond it a new one gets 503."
+    )
+    read_timeout_s: float = Field(
+        10, gt=0, description="Request headers must arrive within this many seconds, and a body must bring "
+        "LVP_MIN_BODY_RATE x this many bytes in each such period; else 408."
+    )
+    min_body_rate: int = Field(16384, ge=1, description="Slowest accepted request body, bytes per second.")
+    redis_pool_size: int = Field(
+        64, ge=1, description="Redis connections per gateway client pool; more concurrent requests wait for one."
+    )
 
     def keys(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]

@@ -14,11 +14,14 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
+from services.gateway.body_limit import BodyLimit
+from services.gateway.head import HeadAsGet
+from services.gateway.connections import connect_gateway, connect_gateway_async
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
+from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from services.gateway.views import plan_json
 from services.gateway.routes import executions, extractions, health, plans, viewer
-from shared.queue import connect, connect_async
 from shared.records import PlanRecords
 from shared.retention import sweep
 from shared.settings import Settings, get_settings
@@ -26,6 +29,9 @@ from shared.store import open_store
 
 log = logging.getLogger("lvp.gateway")
 SWEEP_INTERVAL_S = 3600
+BODY_LIMITS = {("POST", "/v1/plans"): MAX_PLAN_FORM_BYTES, ("POST", "/v1/extractions"): MAX_EXTRACTION_FORM_BYTES,
+               ("POST", "/v1/executions"): executions.MAX_REQUEST_BYTES}
+"""Routes that take more than body_limit.DEFAULT_LIMIT_BYTES."""
 DESCRIPTION = "Image + instruction -> video plan of a hand doing the task -> hand trajectory -> robot commands."
 
 
@@ -34,8 +40,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        app.state.redis = connect(settings)
-        app.state.aredis = connect_async(settings)
+        app.state.redis = connect_gateway(settings)
+        app.state.aredis = connect_gateway_async(settings)
+        app.state.answers = connect_gateway(settings, command_timeout_s=executions.ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
         tasks = [asyncio.create_task(_sweep_forever(app, settings)),
@@ -45,6 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
         app.state.redis.close()
+        app.state.answers.close()
         await app.state.aredis.aclose()
 
     app = FastAPI(title="Large Video Planner", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
@@ -52,6 +60,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = settings.keys()
     app.state.store = open_store(settings.store)
     problems.install(app)
+    app.add_middleware(BodyLimit, limits=BODY_LIMITS)
+    app.add_middleware(HeadAsGet)
     app.include_router(health.router)
     app.include_router(plans.router)
     app.include_router(extractions.router)

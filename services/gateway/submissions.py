@@ -7,10 +7,12 @@ import re
 from dataclasses import dataclass
 from typing import TypeVar
 
+import numpy as np
 from fastapi import Request
 from pydantic import BaseModel, ValidationError
 from starlette.datastructures import FormData, UploadFile
 
+from services.gateway.body_limit import BodyTooLarge
 from services.gateway.images import MAX_IMAGE_BYTES, check_size
 from services.gateway.videos import MAX_VIDEO_BYTES
 from shared.errors import BadRequest, InvalidInput, PayloadTooLarge, UnsupportedMedia
@@ -23,6 +25,9 @@ MAX_DEPTH_BYTES = MAX_IMAGE_BYTES
 MAX_PLAN_FORM_BYTES = MAX_IMAGE_BYTES + MAX_DEPTH_BYTES + 1024 * 1024
 MAX_EXTRACTION_FORM_BYTES = MAX_VIDEO_BYTES + MAX_DEPTH_BYTES + 1024 * 1024
 MAX_JSON_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 1024 * 1024
+ROTATION_TOLERANCE = 1e-3
+"""Largest |M^T M - I| (max entry) and |det M - 1| of a calibration rotation: the executor's
+(services/executor/alignment.py), checked here so that a plan is refused at once instead of failing at its end."""
 
 
 class FieldErrors(InvalidInput):
@@ -61,25 +66,18 @@ def _media_type(request: Request) -> str:
     return request.headers.get("content-type", "").split(";")[0].strip().lower()
 
 
-def _check_length(request: Request, limit: int) -> None:
-    header = request.headers.get("content-length")
-    if header is not None and header.isdigit() and int(header) > limit:
-        raise PayloadTooLarge(f"request body is {int(header) / 2**20:.1f} MiB; at most {limit / 2**20:.0f} MiB")
-
-
 async def read_plan_submission(request: Request) -> Submission:
     media = _media_type(request)
     if media == "multipart/form-data":
-        _check_length(request, MAX_PLAN_FORM_BYTES)
         form = await _form(request)
         image = await _file(form, "image", MAX_IMAGE_BYTES, required=True)
         depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
         parsed = _validate(PlanForm, {"instruction": form.getlist("instruction"),
                                       **_text_fields(form, skip=("image", "depth", "instruction"))})
         assert image is not None
-        return Submission(image=image, instructions=parsed.instruction, options=parsed.options(), depth=depth)
+        return Submission(image=image, instructions=parsed.instruction, options=_checked(parsed.options()),
+                          depth=depth)
     if media == "application/json":
-        _check_length(request, MAX_JSON_BYTES)
         return await _from_json(request)
     raise UnsupportedMedia(f"send multipart/form-data or application/json, not {media or 'no content type'}")
 
@@ -88,18 +86,19 @@ async def read_extraction_submission(request: Request) -> ExtractionSubmission:
     media = _media_type(request)
     if media != "multipart/form-data":
         raise UnsupportedMedia(f"send multipart/form-data with a video file, not {media or 'no content type'}")
-    _check_length(request, MAX_EXTRACTION_FORM_BYTES)
     form = await _form(request)
     video = await _file(form, "video", MAX_VIDEO_BYTES, required=True)
     depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
     parsed = _validate(ExtractionForm, _text_fields(form, skip=("video", "depth")))
     assert video is not None
-    return ExtractionSubmission(video=video, options=PlanOptions(**parsed.model_dump()), depth=depth)
+    return ExtractionSubmission(video=video, options=_checked(PlanOptions(**parsed.model_dump())), depth=depth)
 
 
 async def _form(request: Request) -> FormData:
     try:
         return await request.form(max_files=4, max_fields=64)
+    except BodyTooLarge:
+        raise
     except Exception as exc:  # starlette raises several types for a malformed body; all are the client's fault
         raise BadRequest(f"malformed multipart body: {exc}") from None
 
@@ -141,9 +140,32 @@ def _validate(model: type[M], fields: dict[str, object]) -> M:
         raise field_errors(exc) from None
 
 
-def _parse_json_field(key: str, text: str) -> object:
+def _checked(options: PlanOptions) -> PlanOptions:
+    """`options`, once its calibration (if any) is a rotation."""
+    if options.calibration is None:
+        return options
+    m = np.asarray(options.calibration.rotation)
+    with np.errstate(all="ignore"):  # entries near 1e308 overflow to inf, which fails the test as it should
+        orthonormality, det = float(np.abs(m.T @ m - np.eye(3)).max()), float(np.linalg.det(m))
+    if not orthonormality <= ROTATION_TOLERANCE or not abs(det - 1.0) <= ROTATION_TOLERANCE:
+        raise FieldErrors([{"field": "calibration.rotation",
+                            "message": f"must be a rotation matrix (orthonormal, det +1): |M^T M - I| = "
+                                       f"{orthonormality:.3g}, det = {det:.6g}"}])
+    return options
+
+
+def _loads(text: str | bytes) -> object:
+    """JSON with numbers only where numbers are (no NaN or Infinity); ValueError for anything else, a nesting too
+    deep to parse included."""
     try:
         return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
+def _parse_json_field(key: str, text: str) -> object:
+    try:
+        return _loads(text)
     except ValueError as exc:
         raise FieldErrors([{"field": key, "message": f"is not valid JSON ({exc})"}]) from None
 
@@ -152,17 +174,25 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number")
 
 
+async def _json_body(request: Request) -> bytes:
+    """The body, counted as it arrives: a JSON body has a lower limit than the route's multipart one."""
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_JSON_BYTES:
+            raise PayloadTooLarge(f"a JSON request body is at most {MAX_JSON_BYTES / 2**20:.1f} MiB")
+    return bytes(body)
+
+
 async def _from_json(request: Request) -> Submission:
-    body = await request.body()
-    if len(body) > MAX_JSON_BYTES:
-        raise PayloadTooLarge(f"request body is {len(body) / 2**20:.1f} MiB; at most {MAX_JSON_BYTES / 2**20:.0f} MiB")
+    body = await _json_body(request)
     try:
-        payload = json.loads(body, parse_constant=_reject_constant)
+        payload = _loads(body)
     except ValueError as exc:
         raise BadRequest(f"body is not valid JSON ({exc})") from None
     parsed = _validate(PlanRequest, payload)
     return Submission(image=_decode_data_uri(parsed.image), instructions=parsed.instructions(),
-                      options=parsed.options())
+                      options=_checked(parsed.options()))
 
 
 def _decode_data_uri(uri: str) -> bytes:
