@@ -1,4 +1,4 @@
-"""The executor's entry point: hand trajectory (C0) -> robot commands, in five steps.
+"""The executor's entry point: hand trajectory (C0) -> robot commands, in six steps.
 
     commands = execute(ExecutionRequest(trajectory=..., robot="franka_panda"))
 
@@ -11,6 +11,9 @@ from collections.abc import Iterator
 import numpy as np
 
 from services.executor.alignment import AlignedPath, align, candidate_calibrations
+from services.executor.body import load_body
+from services.executor.collisions import CollisionChecker, collision_report
+from services.executor.description import robot_description
 from services.executor.end_effector import end_effector_commands
 from services.executor.errors import ExecutionFailed, NotWithinLimits, WrongDimension
 from services.executor.ik import DampedLeastSquaresIK
@@ -20,6 +23,7 @@ from services.executor.robots import PROFILES
 from services.executor.timing import TimedTrajectory, retime
 from shared.errors import InvalidInput
 from shared.schemas.commands import (
+    CollisionReport,
     DexterousCommands,
     ExecutionRequest,
     GripperCommands,
@@ -39,18 +43,21 @@ def warm_up() -> None:
     """Load every robot model now (worker start), so that no request pays for it."""
     for name in PROFILES:
         load_robot(name)
+        load_body(name)
 
 
 def execute(request: ExecutionRequest) -> RobotCommands:
     """Robot commands for a hand trajectory. Raises InvalidInput (422) for inputs that do not fit the robot, and
-    ExecutionFailed (carrying the full commands document, status "failed") when too few waypoints are reached."""
+    ExecutionFailed (carrying the full commands document, status "failed") when too few waypoints are reached or
+    a command point collides."""
     robot = load_robot(request.robot)
     initial_q = _check_initial_q(robot, request.initial_q)
     candidates = _align(robot, request)  # 1. alignment: the request's calibration or the default placements
     aligned, path = _solve_ik(robot, candidates, initial_q)  # 2. IK, on the placement that reaches the most
     timed = _retime(robot, aligned, path, initial_q)  # 3. timing
     end_effector = end_effector_commands(robot.profile, request.trajectory, timed.video_time)  # 4. end effector
-    commands = _document(robot, request, aligned, path, timed, end_effector)  # 5. output
+    collisions = _check_collisions(request, timed, end_effector)  # 5. self and table collisions
+    commands = _document(robot, request, aligned, path, timed, end_effector, collisions)  # 6. output
     if commands.status == "failed":
         raise ExecutionFailed(commands.reason or "execution failed", commands)
     return commands
@@ -97,6 +104,25 @@ def _retime(
     return retime(
         path.path, times, robot.profile.control_hz, robot.max_velocity, robot.max_acceleration, initial_q
     )
+
+
+def end_effector_array(end_effector: GripperCommands | DexterousCommands) -> np.ndarray:
+    """Per point, the command RobotBody.configuration takes: (M, 1) widths or (M, 6) motor commands."""
+    if isinstance(end_effector, GripperCommands):
+        return np.asarray(end_effector.width, dtype=float)[:, None]
+    return np.asarray(end_effector.commands, dtype=float)
+
+
+def _check_collisions(
+    request: ExecutionRequest, timed: TimedTrajectory, end_effector: GripperCommands | DexterousCommands
+) -> CollisionReport:
+    body = load_body(request.robot)
+    height = body.profile.table.height if request.table_height is None else request.table_height
+    checker = CollisionChecker(body, height)
+    configurations = np.array(
+        [body.configuration(q, c) for q, c in zip(timed.positions, end_effector_array(end_effector))]
+    )
+    return collision_report(checker, configurations, "profile" if request.table_height is None else "request")
 
 
 def _ik_report(aligned: AlignedPath, path: PathSolution, min_reached_fraction: float) -> IKReport:
@@ -159,11 +185,12 @@ def _document(
     path: PathSolution,
     timed: TimedTrajectory,
     end_effector: GripperCommands | DexterousCommands,
+    collisions: CollisionReport,
 ) -> RobotCommands:
     reached = path.reached_fraction
-    failed = reached < request.min_reached_fraction
+    failed = reached < request.min_reached_fraction or collisions.colliding_points > 0
     reason = None
-    if failed:
+    if reached < request.min_reached_fraction:
         unreached = [int(f) for f, s in zip(aligned.frames, path.solutions) if not s.reached]
         reason = (
             f"only {reached:.1%} of the waypoints are within reach of {robot.profile.name} (at least "
@@ -171,8 +198,11 @@ def _document(
         )
         if request.calibration is None:
             reason += "; this was the best of the profile's default camera placements, a calibration may do better"
+    elif collisions.colliding_points:
+        reason = _collision_reason(collisions)
     return RobotCommands(
         robot=request.robot,
+        description=robot_description(robot),
         status="failed" if failed else "succeeded",
         reason=reason,
         control_hz=robot.profile.control_hz,
@@ -194,6 +224,17 @@ def _document(
         limits=_limits_report(robot, aligned, timed),
         calibration=aligned.calibration,
         calibration_source="request" if request.calibration is not None else "profile",
+        collisions=collisions,
+    )
+
+
+def _collision_reason(collisions: CollisionReport) -> str:
+    hits = [i for i, p in enumerate(collisions.points) if p.collisions]
+    pairs = sorted({f"{c.a}/{c.b}" for i in hits for c in collisions.points[i].collisions})
+    return (
+        f"{len(hits)} of {len(collisions.points)} command points collide (closer than "
+        f"{collisions.margin * 1000:g} mm): points {_ranges(hits)}; pairs {', '.join(pairs)}; closest "
+        f"{collisions.min_distance * 1000:.1f} mm"
     )
 
 

@@ -15,6 +15,7 @@ class ParallelGripper:
     """A parallel-jaw gripper commanded by its opening width, from the trajectory's `retargeting.gripper.width`."""
 
     max_width: float  # m, fully open; commands are clipped to 0..max_width
+    finger_joints: tuple[str, ...]  # prismatic joints, each at width / 2: what the replay and collision checks move
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,27 @@ class InspireHand:
 
 
 EndEffector = ParallelGripper | InspireHand
+
+
+@dataclass(frozen=True)
+class Description:
+    """Where the robot's model comes from, as commands.json names it."""
+
+    urdf_name: str  # the URDF's <robot name>
+    urdf: str  # path inside the package
+    package: str  # the distribution that ships it (its version is read from the installed package)
+    attachments: tuple[str, ...] = ()  # what the executor adds to the URDF
+    srdf: str | None = None  # path in the package of an SRDF whose disabled collision pairs are not checked
+
+
+@dataclass(frozen=True)
+class Table:
+    """The default table: a plane at `height` (m, R's z) under the workspace, from `front` (m, R's x) forward; a
+    request's `table_height` moves it up or down. Links resting on it (`resting_links`) are not checked."""
+
+    height: float
+    front: float
+    resting_links: tuple[str, ...] = ()
 
 
 CAMERA_ROTATION = ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
@@ -78,6 +100,8 @@ class RobotProfile:
 
     name: str  # registry key, as in requests and in commands.json
     build_model: Callable[[], pin.Model]  # the full kinematic model from files (called once per process)
+    # The same model with its collision and visual geometry; takes the folder that `package://` mesh paths are in.
+    build_body: Callable[[str], tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]]
     base_frame: str  # the robot frame R: calibration and commands are expressed in it
     ee_frame: str  # the frame that follows the human wrist
     joint_names: tuple[str, ...]  # the commanded joints, in command order; every other joint is locked
@@ -91,6 +115,8 @@ class RobotProfile:
     comfortable_q: tuple[float, ...]  # posture the IK pulls toward in its null space and seeds from
     end_effector: EndEffector
     hand_sides: tuple[HandSide, ...]  # human hands whose palm frame maps onto this end effector
+    description: Description
+    table: Table
     locked_positions: Mapping[str, float] = field(default_factory=dict)  # rad; other locked joints stay at 0
 
     def __post_init__(self) -> None:

@@ -5,7 +5,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from shared.schemas.common import Calibration, Contract, Finite
+from shared.schemas.common import Calibration, Contract, Finite, Quat, Vec3
 from shared.schemas.trajectory import HandTrajectory
 
 ArmRobot = Literal["franka_panda", "g1_inspire"]
@@ -25,6 +25,9 @@ class ExecutionOptions(Contract):
         None, description="The robot's current joint positions (rad), in the robot's joint_names order."
     )
     min_reached_fraction: Fraction = Field(0.9, description="Below this fraction of reached waypoints the plan fails.")
+    table_height: Finite | None = Field(
+        None, description="Height (m) of the table plane in the robot frame R (z up); null: the robot profile's."
+    )
 
 
 class ExecutionRequest(ExecutionOptions):
@@ -126,9 +129,90 @@ class LimitsReport(Contract):
     slowdown: Finite = Field(description="(duration - lead_in_duration) / video_duration; 1 = the video's pace.")
 
 
+class Pose(Contract):
+    """A rigid transform: position (m) and rotation (wxyz) of a child frame in its parent frame."""
+
+    position: Vec3
+    quaternion_wxyz: Quat
+
+
+class GripperMapping(Contract):
+    """How a width command drives the parallel gripper's finger joints."""
+
+    kind: Literal["parallel_gripper"] = "parallel_gripper"
+    finger_joints: list[str] = Field(description="Prismatic joints, each set to width / 2 (m).")
+    max_width: Finite = Field(gt=0, description="Fully open width, meters.")
+
+
+class MotorMapping(Contract):
+    """One Inspire motor: command c in [0, 1] puts `joint` at upper - c (upper - lower) (rad)."""
+
+    motor: str
+    joint: str
+    lower: Finite = Field(description="Joint angle at command 0 (closed), rad.")
+    upper: Finite = Field(description="Joint angle at command 1 (open), rad.")
+
+
+class InspireMapping(Contract):
+    """How the Inspire hand's motor commands drive its joints; distal joints follow their proximal joint (mimic)."""
+
+    kind: Literal["inspire_hand"] = "inspire_hand"
+    motors: list[MotorMapping]
+    command_scale: int = Field(description="Firmware units per normalised unit: raw = round(scale x command).")
+
+
+EndEffectorMapping = Annotated[GripperMapping | InspireMapping, Field(discriminator="kind")]
+
+
+class RobotDescription(Contract):
+    """The robot the commands are for: where its model comes from and which frames they refer to."""
+
+    urdf_name: str = Field(description="The URDF's <robot name>.")
+    urdf: str = Field(description="Path of the URDF inside its package.")
+    package: str = Field(description="The package that ships the URDF, with its version.")
+    attachments: list[str] = Field(description="What the executor adds to the URDF, e.g. a hand on a flange.")
+    base_frame: str = Field(description="Frame R: calibration, poses and the table height are expressed in it.")
+    end_effector_frame: str = Field(description="The frame that follows the human wrist (the TCP).")
+    flange_frame: str = Field(description="Frame of the last commanded joint, after its rotation.")
+    tcp_offset: Pose = Field(description="end_effector_frame in flange_frame.")
+    wrist_to_end_effector: Pose = Field(description="end_effector_frame in the human palm frame.")
+    end_effector: EndEffectorMapping
+
+
+class CollisionPair(Contract):
+    """Two bodies whose distance is checked; `table` is the table plane."""
+
+    a: str
+    b: str
+
+
+class PointCollisions(Contract):
+    """Collision check of one trajectory point (same index as `points`)."""
+
+    min_distance: Finite = Field(description="Smallest distance over every checked pair, meters; < 0: penetration.")
+    closest: CollisionPair
+    collisions: list[CollisionPair] = Field(description="Pairs closer than the report's margin.")
+
+
+class CollisionReport(Contract):
+    """Self-collision of arm and hand and collision with the table plane, at every point, on the collision models
+    of the URDF (Pinocchio + coal). Adjacent links, pairs the SRDF disables and bodies resting on the table (the
+    robot's base) are not checked."""
+
+    table_height: Finite = Field(description="z of the table plane in R, meters.")
+    table_height_source: Literal["request", "profile"]
+    margin: Finite = Field(ge=0, description="Pairs closer than this (m) count as colliding.")
+    pairs_checked: int = Field(ge=0)
+    points: list[PointCollisions]
+    colliding_points: int = Field(ge=0)
+    min_distance: Finite = Field(description="Smallest distance over all points, meters.")
+    closest: CollisionPair
+
+
 class RobotCommands(Contract):
     schema_: Literal["lvp.robot_commands/v1"] = Field("lvp.robot_commands/v1", alias="schema")
     robot: ArmRobot
+    description: RobotDescription
     status: Literal["succeeded", "failed"]
     reason: str | None = Field(None, description="Why the plan failed; null when it succeeded.")
     control_hz: Finite = Field(gt=0)
@@ -139,6 +223,7 @@ class RobotCommands(Contract):
     limits: LimitsReport
     calibration: Calibration = Field(description="The camera-to-robot transform used: p_R = rotation p_C0 + translation.")
     calibration_source: Literal["request", "profile"]
+    collisions: CollisionReport
 
     model_config = {"populate_by_name": True}
 
@@ -155,4 +240,6 @@ class RobotCommands(Contract):
         count = len(ee.width) if isinstance(ee, GripperCommands) else len(ee.commands)
         if count != len(self.points):
             raise ValueError(f"end-effector commands have {count} entries for {len(self.points)} points")
+        if len(self.collisions.points) != len(self.points):
+            raise ValueError(f"collisions has {len(self.collisions.points)} entries for {len(self.points)} points")
         return self

@@ -1,10 +1,14 @@
 """Hand trajectories for the executor tests, built from a robot's own forward kinematics (so reachable by
-construction) or from arbitrary poses."""
+construction, and clear of collisions) or from arbitrary poses."""
+
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
+from services.executor.body import load_body
+from services.executor.collisions import CollisionChecker
 from services.executor.model import RobotModel
 from shared.geometry import pose_matrix
 from shared.schemas.common import Calibration
@@ -21,9 +25,30 @@ def random_calibration(rng: np.random.Generator) -> Calibration:
     )
 
 
+@cache
+def _checker(robot: str) -> CollisionChecker:
+    body = load_body(robot)
+    return CollisionChecker(body, body.profile.table.height)
+
+
+def collides(robot: RobotModel, q: np.ndarray) -> bool:
+    """Whether any configuration of a joint path (frames, nq), gripper or hand open, collides (with itself or
+    the profile's table)."""
+    checker = _checker(robot.profile.name)
+    body = checker.body
+    return any(checker.check(body.configuration(qi, body.open_command())).collisions for qi in q)
+
+
 def joint_path(robot: RobotModel, rng: np.random.Generator, frames: int, speed: float = 0.6) -> np.ndarray:
-    """A smooth random joint path (frames, nq) inside the limits: a few sine components around a random
-    configuration, peak joint speed about `speed` rad/s at 16 fps."""
+    """A smooth random joint path (frames, nq) inside the limits and clear of collisions: a few sine components
+    around a random configuration, peak joint speed about `speed` rad/s at 16 fps (drawn again while it
+    collides)."""
+    while collides(robot, q := _sine_path(robot, rng, frames, speed)):
+        pass
+    return q
+
+
+def _sine_path(robot: RobotModel, rng: np.random.Generator, frames: int, speed: float) -> np.ndarray:
     margin = 0.15 * (robot.upper - robot.lower)
     centre = rng.uniform(robot.lower + 2 * margin, robot.upper - 2 * margin)
     t = np.arange(frames) / FPS

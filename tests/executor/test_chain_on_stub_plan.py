@@ -49,5 +49,6 @@ def test_stub_plan_commands_follow_the_aligned_wrist_path(
     robot = load_robot(robot_name)
     commands = execute(ExecutionRequest(trajectory=trajectory, robot=robot_name))  # raises ExecutionFailed below 0.9
     assert commands.status == "succeeded" and commands.calibration_source == "profile"
+    assert commands.collisions.colliding_points == 0 and commands.collisions.table_height_source == "profile"
     check_limits(robot, commands, None)
     check_follows_aligned_path(robot, trajectory, commands)

@@ -87,7 +87,8 @@ def test_every_emitted_point_is_within_limits(case: tuple[ExecutionRequest, np.n
     commands = _run(request)
     RobotCommands.model_validate(commands.model_dump(by_alias=True))  # the document is valid as JSON
     check_limits(load_robot(request.robot), commands, initial)
-    assert (commands.status == "failed") == (commands.ik.reached_fraction < request.min_reached_fraction)
+    too_few = commands.ik.reached_fraction < request.min_reached_fraction
+    assert (commands.status == "failed") == (too_few or commands.collisions.colliding_points > 0)
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
@@ -170,6 +171,22 @@ def test_unreachable_default_placements_say_so() -> None:
     with pytest.raises(ExecutionFailed, match="default camera placements") as caught:
         execute(request)
     check_limits(robot, caught.value.commands, None)
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_description_names_the_frames_and_the_tcp_offset_that_forward_kinematics_gives(robot_name: str) -> None:
+    robot = load_robot(robot_name)
+    request, _ = _request(robot_name, joint_path(robot, np.random.default_rng(4), 6), seed=4)
+    description = execute(request).description
+    assert description.base_frame == robot.profile.base_frame and description.package.startswith("example-robot-data==")
+    q = robot.comfortable_q
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    flange = data.oMf[robot.model.getFrameId(description.flange_frame)]
+    ee = data.oMf[robot.model.getFrameId(description.end_effector_frame)]
+    offset = description.tcp_offset
+    tcp = pin.XYZQUATToSE3(np.r_[offset.position, offset.quaternion_wxyz[1:], offset.quaternion_wxyz[0]])
+    assert (flange * tcp).isApprox(ee, 1e-9)
 
 
 def test_models_are_loaded_once() -> None:

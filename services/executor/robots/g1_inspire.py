@@ -6,10 +6,11 @@ from `shared.robots.inspire_hand` is appended at the flange below; its joints ar
 (the hand is commanded by its motors, not by the arm's trajectory).
 """
 
+import coal
 import numpy as np
 import pinocchio as pin
 
-from services.executor.profile import AnchoredCalibration, InspireHand, RobotProfile
+from services.executor.profile import AnchoredCalibration, Description, InspireHand, RobotProfile, Table
 from services.executor.robots.data import robot_file
 from shared.geometry import INDEX_MCP, PINKY_MCP, WRIST, palm_frame
 from shared.robots import inspire_hand
@@ -46,6 +47,42 @@ def _hand_wrist_to_ee() -> pin.SE3:
     return pin.SE3(rotation, np.zeros(3)).inverse()
 
 
+FINGER_RADIUS = 0.008
+"""Radius (m) of the capsules drawn for the Inspire fingers, which the hand's description gives no geometry."""
+
+
+def _finger_capsules(hand: pin.Model, visual: pin.GeometryModel) -> None:
+    """A capsule along every finger link of the hand, from its joint to the next joint or fingertip frame."""
+    for joint in inspire_hand.joints("right"):
+        if joint.parent == inspire_hand.HAND_LINK or joint.parent == inspire_hand.ROOT_LINK:
+            continue
+        segment = np.array(joint.xyz)  # the child's origin in the parent link's frame
+        length = float(np.linalg.norm(segment))
+        rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), segment / length).matrix()
+        frame = hand.getFrameId(joint.parent)
+        obj = pin.GeometryObject(
+            f"{joint.parent}_capsule", hand.frames[frame].parentJoint, frame,
+            hand.frames[frame].placement * pin.SE3(rotation, segment / 2), coal.Capsule(FINGER_RADIUS, length / 2),
+        )
+        obj.meshColor = np.array([0.85, 0.85, 0.85, 1.0])
+        visual.addGeometryObject(obj)
+
+
+def build_body(package_dir: str) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
+    """G1 and the Inspire hand with collision and visual geometry (the hand's palm primitives for both, and
+    capsules for its fingers in the visual model)."""
+    g1, g1_collision, g1_visual = pin.buildModelsFromUrdf(str(robot_file(URDF)), package_dir)
+    text = inspire_hand.urdf("right")
+    hand = pin.buildModelFromXML(text)
+    hand_collision = pin.buildGeomFromUrdfString(hand, text, pin.GeometryType.COLLISION)
+    hand_visual = pin.buildGeomFromUrdfString(hand, text, pin.GeometryType.COLLISION)
+    _finger_capsules(hand, hand_visual)
+    wrist = g1.getFrameId(WRIST_LINK)
+    model, collision = pin.appendModel(g1, hand, g1_collision, hand_collision, wrist, FLANGE)
+    _, visual = pin.appendModel(g1, hand, g1_visual, hand_visual, wrist, FLANGE)
+    return model, collision, visual
+
+
 def build_model() -> pin.Model:
     """G1 with the Inspire hand appended at the flange (all joints free; the loader locks what is not commanded)."""
     g1 = pin.buildModelFromUrdf(str(robot_file(URDF)))
@@ -56,6 +93,7 @@ def build_model() -> pin.Model:
 G1_INSPIRE = RobotProfile(
     name="g1_inspire",
     build_model=build_model,
+    build_body=build_body,
     base_frame="pelvis",
     ee_frame=inspire_hand.HAND_LINK,
     joint_names=(
@@ -82,4 +120,14 @@ G1_INSPIRE = RobotProfile(
     end_effector=InspireHand(motor_names=inspire_hand.MOTOR_NAMES, hand="inspire_right"),
     # The palm frame of a left hand is a mirror image; it does not map onto a right hand.
     hand_sides=("right",),
+    description=Description(
+        urdf_name="g1_29dof_rev_1_0",
+        urdf=URDF,
+        package="example-robot-data",
+        attachments=(f"inspire_hand_right (shared.robots.inspire_hand) at {WRIST_LINK}, flange xyz "
+                     f"{tuple(float(v) for v in FLANGE.translation)} m",),
+    ),
+    # A table top at 0.7 m for a G1 standing with its pelvis 0.8 m up, its edge 15 cm in front of the pelvis:
+    # the arm hanging at the side stays clear of it.
+    table=Table(height=-0.1, front=0.15),
 )
