@@ -59,9 +59,10 @@ ENV LVP_HAND_MODEL=/models/hand_landmarker.task
 CMD ["python", "-m", "services.extractor.worker"]
 
 FROM base AS executor
-# Pinocchio's wheels link the OpenMP runtime.
+# Pinocchio's wheels link the OpenMP runtime; the replay renders headless through EGL on Mesa (llvmpipe when there
+# is no GPU): libegl1 (the loader), libegl-mesa0 (Mesa's EGL), libgl1-mesa-dri (the drivers), libgl1 (PyOpenGL).
 RUN apt-get update \
- && apt-get install -y --no-install-recommends libgomp1 \
+ && apt-get install -y --no-install-recommends libgomp1 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 \
  && rm -rf /var/lib/apt/lists/*
 RUN pip install -r requirements/executor.txt
 COPY . .

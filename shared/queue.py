@@ -21,6 +21,7 @@ QUEUES = ("planner", "extractor", "executor")
 PLANNER_JOB = "services.planner.jobs.run_stage"
 EXTRACTOR_JOB = "services.extractor.jobs.extract_plan"
 EXECUTOR_JOB = "services.executor.jobs.execute_plan"
+REPLAY_JOB = "services.executor.jobs.replay_plan"
 
 
 def _url(settings: Settings) -> str:
@@ -52,10 +53,12 @@ def queue(name: str, redis: Redis) -> Queue:
 
 
 def extraction_chain(robot: str) -> list[JobRef]:
-    """Extractor, then executor unless the robot is `none`. Weights: shares of the progress bar, by typical time."""
+    """Extractor, then executor and its robot replay unless the robot is `none`. Weights: shares of the progress
+    bar, by typical time."""
     jobs = [JobRef(name="extractor", queue="extractor", func=EXTRACTOR_JOB, weight=0.3)]
     if robot != "none":
         jobs.append(JobRef(name="executor", queue="executor", func=EXECUTOR_JOB, weight=0.05))
+        jobs.append(JobRef(name="replay", queue="executor", func=REPLAY_JOB, weight=0.1))
     return jobs
 
 

@@ -1,13 +1,17 @@
-"""The executor's jobs: a plan's execution step, and executions asked for over HTTP (answered synchronously).
+"""The executor's jobs: a plan's execution and replay steps, and executions asked for over HTTP (answered
+synchronously).
 
 Every job reads the hand trajectory from the store and writes the commands document there, also when the plan
 fails for too few reached waypoints, so that the report stays downloadable.
 """
 
+import numpy as np
 from pydantic import ValidationError
 
 from services.executor.errors import ExecutionFailed
 from services.executor.execute import execute, warm_up
+from services.executor.replay import render_replay, robot_meshes
+from services.executor.robots import PROFILES
 from shared.errors import InvalidInput, LVPError
 from shared.jobs import JobContext, current_connection, problem_for, publish_artifacts, run_job
 from shared.records import PlanRecords
@@ -15,13 +19,17 @@ from shared.schemas.commands import ExecutionRequest, RobotCommands
 from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
 from shared.store import LocalStore, open_store
+from shared.video import decode_frames, encode_mp4
 
 BACKEND = "pinocchio"
+REPLAY_BACKEND = "pyrender"
 
 
 def setup() -> None:
-    """Load every robot model once per worker process."""
+    """Load every robot model, and the meshes the replay draws, once per worker process."""
     warm_up()
+    for name in PROFILES:
+        robot_meshes(name)
 
 
 def execute_plan(plan_id: str, job_name: str) -> dict:
@@ -34,6 +42,25 @@ def _execute_plan(ctx: JobContext) -> None:
     ctx.progress(0.05)
     _run_and_store(ctx.store, ctx.plan_id, "commands.json",
                    {"robot": options.robot, "calibration": options.calibration})
+
+
+def replay_plan(plan_id: str, job_name: str) -> dict:
+    """RQ job: the step after the executor -> replay.mp4 (the robot over the plan) and replay_sbs.mp4."""
+    return run_job(plan_id, job_name, _replay_plan, backend=REPLAY_BACKEND)
+
+
+def _replay_plan(ctx: JobContext) -> None:
+    store, plan_id = ctx.store, ctx.plan_id
+    commands = RobotCommands.model_validate_json(store.get(plan_id, "commands.json"))
+    trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
+    frames = decode_frames(store.get(plan_id, "video.mp4"))
+    times = np.array([f.t for f in trajectory.frames])
+    if len(times) != len(frames):  # the trajectory covers every frame of the video it was extracted from
+        times = np.arange(len(frames)) / trajectory.fps
+    replay, side_by_side = render_replay(frames, times, commands, trajectory.intrinsics,
+                                         on_frame=lambda f: ctx.progress(0.9 * f))
+    store.put(plan_id, "replay.mp4", encode_mp4(replay, trajectory.fps))
+    store.put(plan_id, "replay_sbs.mp4", encode_mp4(side_by_side, trajectory.fps))
 
 
 def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:

@@ -1,0 +1,211 @@
+"""The robot replay: the commanded robot rendered from the plan's camera over the plan's frames.
+
+For every video frame, the commands are interpolated at the frame's time (arm joints and the gripper width or hand
+motors), Pinocchio places the URDF's visual meshes (loaded with trimesh) in the robot frame R, and pyrender draws
+them with the camera of the first frame C0: pose from the calibration the executor used (`p_R = M p_C0 + t`, so
+the camera sits at t looking along M's third column), the trajectory's intrinsics. C0 serves every frame: the
+extractor measures camera motion only as a flag and a direction, without a metric path.
+
+Rendering runs headless on EGL (Mesa's software rasteriser where no GPU is present).
+"""
+
+import os
+
+# PyOpenGL picks its platform at import; pyrender imports it. EGL renders without a display.
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+from collections.abc import Callable  # noqa: E402  (after the platform is chosen)
+from dataclasses import dataclass  # noqa: E402
+from functools import cache  # noqa: E402
+
+import coal  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+import pyrender  # noqa: E402
+import trimesh  # noqa: E402
+
+from services.executor.body import RobotBody, load_body  # noqa: E402
+from services.executor.execute import end_effector_array  # noqa: E402
+from shared.schemas.commands import RobotCommands  # noqa: E402
+from shared.schemas.common import Intrinsics  # noqa: E402
+
+OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
+"""OpenCV camera axes (x right, y down, z forward) to OpenGL's (x right, y up, z backward)."""
+
+Z_NEAR, Z_FAR = 0.02, 20.0  # m
+
+
+def _primitive(shape: coal.CollisionGeometry) -> trimesh.Trimesh:
+    if isinstance(shape, coal.Box):
+        return trimesh.creation.box(extents=2 * np.asarray(shape.halfSide))
+    if isinstance(shape, coal.Capsule):
+        return trimesh.creation.capsule(height=2 * shape.halfLength, radius=shape.radius)
+    if isinstance(shape, coal.Cylinder):
+        return trimesh.creation.cylinder(radius=shape.radius, height=2 * shape.halfLength)
+    if isinstance(shape, coal.Sphere):
+        return trimesh.creation.icosphere(radius=shape.radius)
+    raise ValueError(f"no mesh for a {type(shape).__name__} visual")
+
+
+def _colour(mesh: trimesh.Trimesh, obj: pin.GeometryObject) -> np.ndarray:
+    """RGBA uint8: the mesh file's material colour where it has one (the Panda's COLLADA files), else the URDF's."""
+    material = getattr(mesh.visual, "material", None)
+    if material is not None and getattr(material, "main_color", None) is not None:
+        return np.asarray(material.main_color, dtype=np.uint8)
+    return (np.asarray(obj.meshColor) * 255).round().astype(np.uint8)
+
+
+def _meshes(obj: pin.GeometryObject) -> list[trimesh.Trimesh]:
+    """The visual's meshes in its geometry frame, one colour each: its mesh file, or a primitive."""
+    if not obj.meshPath or obj.meshPath in ("BOX", "CYLINDER", "CAPSULE", "SPHERE"):
+        meshes = [_primitive(obj.geometry)]
+    else:
+        loaded = trimesh.load(obj.meshPath)
+        meshes = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
+    out = []
+    for mesh in meshes:
+        colour = _colour(mesh, obj)
+        mesh = trimesh.Trimesh(mesh.vertices * np.asarray(obj.meshScale), mesh.faces)
+        # Outward normals: some COLLADA files wind their faces inconsistently, which lights them from inside.
+        trimesh.repair.fix_normals(mesh)
+        mesh.visual.face_colors = colour
+        out.append(mesh)
+    return out
+
+
+FACE_BUDGET = 20_000
+"""Triangles per robot after decimation: the visual meshes have 135k (Panda) and 340k (G1) triangles, more than a
+832x480 frame shows, and a software rasteriser's time grows with them."""
+
+MIN_FACES = 64
+
+
+def _decimated(mesh: trimesh.Trimesh, ratio: float) -> trimesh.Trimesh:
+    target = max(MIN_FACES, int(len(mesh.faces) * ratio))
+    if target >= len(mesh.faces):
+        return mesh
+    colour = mesh.visual.face_colors[0]
+    out = mesh.simplify_quadric_decimation(face_count=target)
+    out.visual.face_colors = colour
+    return out
+
+
+@cache
+def robot_meshes(robot: str) -> tuple[tuple[str, tuple[trimesh.Trimesh, ...]], ...]:
+    """Per visual geometry object of a robot: its name and its meshes, decimated to FACE_BUDGET triangles in all;
+    loaded once per process."""
+    body = load_body(robot)
+    loaded = [(obj.name, _meshes(obj)) for obj in body.visual.geometryObjects]
+    total = sum(len(m.faces) for _, meshes in loaded for m in meshes)
+    ratio = min(1.0, FACE_BUDGET / total)
+    # One mesh per object: pyrender's cost per draw call (uniforms set from Python) exceeds its cost per triangle.
+    return tuple((name, (trimesh.util.concatenate([_decimated(m, ratio) for m in meshes]),))
+                 for name, meshes in loaded)
+
+
+def camera_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """The pyrender (OpenGL) camera pose in R of the C0 camera for a calibration p_R = rotation p_C0 + translation."""
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = rotation, translation
+    return pose @ OPENCV_TO_OPENGL
+
+
+@dataclass
+class RobotRenderer:
+    """Draws one robot from one camera; owns a GL context (one per thread)."""
+
+    body: RobotBody
+    width: int
+    height: int
+    intrinsics: Intrinsics
+    camera_in_r: np.ndarray  # 4x4, OpenGL camera pose in R (camera_pose)
+
+    def __post_init__(self) -> None:
+        self.scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.35, 0.35, 0.35])
+        k = self.intrinsics
+        camera = pyrender.IntrinsicsCamera(k.fx, k.fy, k.cx, k.cy, znear=Z_NEAR, zfar=Z_FAR)
+        camera_node = self.scene.add(camera, pose=self.camera_in_r)
+        self.scene.add(pyrender.DirectionalLight(intensity=3.0), parent_node=camera_node)  # a headlight
+        self.nodes: list[list[pyrender.Node]] = [
+            [self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False)) for mesh in meshes]
+            for _, meshes in robot_meshes(self.body.profile.name)
+        ]
+        self._data = self.body.model.createData()
+        self._visual_data = pin.GeometryData(self.body.visual)
+        self._renderer = pyrender.OffscreenRenderer(self.width, self.height)
+
+    def pose(self, q: np.ndarray) -> None:
+        """Place every visual for body configuration q."""
+        pin.forwardKinematics(self.body.model, self._data, q)
+        pin.updateGeometryPlacements(self.body.model, self._data, self.body.visual, self._visual_data)
+        for nodes, placement in zip(self.nodes, self._visual_data.oMg):
+            matrix = placement.homogeneous
+            for node in nodes:
+                self.scene.set_pose(node, matrix)
+
+    def render(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """RGBA uint8 (H, W, 4; alpha 0 where no robot) and depth (H, W; m along the optical axis, 0: none)."""
+        self.pose(q)
+        colour, depth = self._renderer.render(self.scene, flags=pyrender.RenderFlags.RGBA)
+        return colour, depth
+
+    def segment(self, q: np.ndarray, geometry_names: set[str]) -> np.ndarray:
+        """Mask (H, W) of the pixels where the named visuals are the nearest surface."""
+        self.pose(q)
+        colours = {node: (255, 255, 255) for (name, _), nodes in
+                   zip(robot_meshes(self.body.profile.name), self.nodes) if name in geometry_names for node in nodes}
+        others = {node: (0, 0, 0) for nodes in self.nodes for node in nodes if node not in colours}
+        mask, _ = self._renderer.render(self.scene, flags=pyrender.RenderFlags.SEG, seg_node_map={**colours, **others})
+        return mask[..., 0] > 127
+
+    def close(self) -> None:
+        self._renderer.delete()
+
+
+def configurations(body: RobotBody, commands: RobotCommands, times: np.ndarray) -> np.ndarray:
+    """Body configurations (T, nq) at video times (s): arm joints and end-effector commands interpolated linearly
+    between the points that follow the video (the lead-in from initial_q has no video time and is not drawn)."""
+    following = [i for i, p in enumerate(commands.points) if p.video_time is not None]
+    video_time = np.array([commands.points[i].video_time for i in following])
+    arm = np.array([commands.points[i].positions for i in following])
+    ee = end_effector_array(commands.end_effector)[following]
+
+    def at(values: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(times, video_time, values[:, c]) for c in range(values.shape[1])], axis=1)
+
+    return np.array([body.configuration(a, e) for a, e in zip(at(arm), at(ee))])
+
+
+def composite(frame: np.ndarray, robot: np.ndarray) -> np.ndarray:
+    """The robot's RGBA render over an RGB frame (both uint8)."""
+    alpha = robot[..., 3:4].astype(np.float32) / 255
+    return (robot[..., :3] * alpha + frame * (1 - alpha)).round().astype(np.uint8)
+
+
+def renderer_for(commands: RobotCommands, intrinsics: Intrinsics, width: int, height: int) -> RobotRenderer:
+    calibration = commands.calibration
+    pose = camera_pose(np.array(calibration.rotation), np.array(calibration.translation))
+    return RobotRenderer(load_body(commands.robot), width, height, intrinsics, pose)
+
+
+def render_replay(
+    frames: np.ndarray,
+    times: np.ndarray,
+    commands: RobotCommands,
+    intrinsics: Intrinsics,
+    on_frame: Callable[[float], None] = lambda fraction: None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The replay (T, H, W, 3): the robot over every frame; and side by side (T, H, 2W, 3): frame | replay.
+    `frames` are the plan's RGB frames at video `times` (s), `intrinsics` in their pixels; `on_frame` gets the
+    fraction done after each frame (progress and cancel)."""
+    height, width = frames.shape[1:3]
+    renderer = renderer_for(commands, intrinsics, width, height)
+    try:
+        qs = configurations(renderer.body, commands, times)
+        replay = np.empty_like(frames)
+        for i, (frame, q) in enumerate(zip(frames, qs)):
+            replay[i] = composite(frame, renderer.render(q)[0])
+            on_frame((i + 1) / len(frames))
+    finally:
+        renderer.close()
+    return replay, np.concatenate([frames, replay], axis=2)
