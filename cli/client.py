@@ -52,6 +52,10 @@ class Client:
     def plan(self, plan_id: str) -> dict:
         return self._call("GET", f"/v1/plans/{plan_id}").json()
 
+    def export(self, plan_id: str, export_format: str) -> bytes:
+        """The plan's export file: `mcap` (ROS 2 MCAP) or `lerobot` (a LeRobot dataset as a tar archive)."""
+        return self._call("GET", f"/v1/plans/{plan_id}/export", params={"format": export_format}).content
+
     def cancel(self, plan_id: str) -> dict:
         return self._call("POST", f"/v1/plans/{plan_id}/cancel").json()
 

@@ -4,6 +4,7 @@
     lvp demo --out out                         start the stack, run the bundled example, download, stop
     lvp plan IMAGE "instruction" [...] --wait --out DIR
     lvp status ID
+    lvp export ID --format mcap|lerobot -o FILE   ROS 2 MCAP, or a LeRobot dataset (tar)
     lvp extract VIDEO.mp4 [--intrinsics fx,fy,cx,cy] [--depth D.png] -o trajectory.json   (no service needed)
     lvp execute trajectory.json --robot franka_panda -o commands.json                    (no service needed)
     lvp convert --model-dir DIR --out DIR          LVP checkpoint -> diffusers-format safetensors folder
@@ -76,6 +77,14 @@ def _status(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    settings = get_settings()
+    data = Client(args.url or settings.url, args.key or settings.api_key).export(args.id, args.format)
+    Path(args.output).write_bytes(data)
+    print(f"lvp: {args.format} export of {args.id} in {args.output} ({len(data)} bytes)", file=sys.stderr)
+    return 0
+
+
 # Offline tools of the services, imported only when run so that `lvp plan` never loads torch or Pinocchio.
 TOOLS = {
     "extract": ("services.extractor.cli", "hand trajectory from a video, locally"),
@@ -96,11 +105,17 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out")
     demo.set_defaults(run=_demo)
 
-    for name, run, text in (("plan", _plan, "submit a plan"), ("status", _status, "show a plan")):
+    for name, run, text in (("plan", _plan, "submit a plan"), ("status", _status, "show a plan"),
+                            ("export", _export, "download a plan's commands as ROS 2 MCAP or a LeRobot dataset")):
         sub = commands.add_parser(name, help=text)
         sub.add_argument("--url", help="gateway URL (default: LVP_URL)")
         sub.add_argument("--key", help="API key (default: LVP_API_KEY)")
         sub.set_defaults(run=run)
+        if name == "export":
+            sub.add_argument("id")
+            sub.add_argument("--format", required=True, choices=["mcap", "lerobot"])
+            sub.add_argument("-o", "--output", required=True, help="the file to write")
+            continue
         if name == "status":
             sub.add_argument("id")
             continue

@@ -5,11 +5,13 @@ Every job reads the hand trajectory from the store and writes the commands docum
 fails for too few reached waypoints, so that the report stays downloadable.
 """
 
-import numpy as np
 from pydantic import ValidationError
 
 from services.executor.errors import ExecutionFailed
 from services.executor.execute import execute, warm_up
+from services.executor.exports.lerobot_export import lerobot_tar
+from services.executor.exports.mcap_export import mcap_bytes
+from services.executor.exports.plan_data import PlanData
 from services.executor.replay import render_replay, robot_meshes
 from services.executor.robots import PROFILES
 from shared.errors import InvalidInput, LVPError
@@ -19,7 +21,7 @@ from shared.schemas.commands import ExecutionRequest, RobotCommands
 from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
 from shared.store import LocalStore, open_store
-from shared.video import decode_frames, encode_mp4
+from shared.video import encode_mp4
 
 BACKEND = "pinocchio"
 REPLAY_BACKEND = "pyrender"
@@ -50,17 +52,29 @@ def replay_plan(plan_id: str, job_name: str) -> dict:
 
 
 def _replay_plan(ctx: JobContext) -> None:
-    store, plan_id = ctx.store, ctx.plan_id
-    commands = RobotCommands.model_validate_json(store.get(plan_id, "commands.json"))
-    trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
-    frames = decode_frames(store.get(plan_id, "video.mp4"))
-    times = np.array([f.t for f in trajectory.frames])
-    if len(times) != len(frames):  # the trajectory covers every frame of the video it was extracted from
-        times = np.arange(len(frames)) / trajectory.fps
-    replay, side_by_side = render_replay(frames, times, commands, trajectory.intrinsics,
+    plan = PlanData.load(ctx.store, ctx.plan_id)
+    replay, side_by_side = render_replay(plan.frames, plan.frame_times, plan.commands, plan.trajectory.intrinsics,
                                          on_frame=lambda f: ctx.progress(0.9 * f))
-    store.put(plan_id, "replay.mp4", encode_mp4(replay, trajectory.fps))
-    store.put(plan_id, "replay_sbs.mp4", encode_mp4(side_by_side, trajectory.fps))
+    ctx.store.put(ctx.plan_id, "replay.mp4", encode_mp4(replay, plan.trajectory.fps))
+    ctx.store.put(ctx.plan_id, "replay_sbs.mp4", encode_mp4(side_by_side, plan.trajectory.fps))
+
+
+EXPORTS = {"mcap": "exports/plan.mcap", "lerobot": "exports/lerobot.tar"}
+"""Where each export format is written; exports are derived from the artifacts and not listed in the manifest."""
+
+
+def export_plan(plan_id: str, export_format: str) -> dict:
+    """RQ job behind GET /v1/plans/{id}/export: write the export to the store; returns {"artifact": name}."""
+    store = open_store(get_settings().store)
+    record = PlanRecords(current_connection()).get(plan_id)
+    plan = PlanData.load(store, plan_id)
+    if export_format == "mcap":
+        data = mcap_bytes(plan)
+    else:
+        task = " then ".join(record.spec.instructions) if record is not None else ""
+        data = lerobot_tar(plan, task)
+    store.put(plan_id, EXPORTS[export_format], data)
+    return {"artifact": EXPORTS[export_format]}
 
 
 def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:

@@ -25,7 +25,7 @@ import pyrender  # noqa: E402
 import trimesh  # noqa: E402
 
 from services.executor.body import RobotBody, load_body  # noqa: E402
-from services.executor.execute import end_effector_array  # noqa: E402
+from services.executor.exports.plan_data import commanded_at  # noqa: E402
 from shared.schemas.commands import RobotCommands  # noqa: E402
 from shared.schemas.common import Intrinsics  # noqa: E402
 
@@ -163,17 +163,9 @@ class RobotRenderer:
 
 
 def configurations(body: RobotBody, commands: RobotCommands, times: np.ndarray) -> np.ndarray:
-    """Body configurations (T, nq) at video times (s): arm joints and end-effector commands interpolated linearly
-    between the points that follow the video (the lead-in from initial_q has no video time and is not drawn)."""
-    following = [i for i, p in enumerate(commands.points) if p.video_time is not None]
-    video_time = np.array([commands.points[i].video_time for i in following])
-    arm = np.array([commands.points[i].positions for i in following])
-    ee = end_effector_array(commands.end_effector)[following]
-
-    def at(values: np.ndarray) -> np.ndarray:
-        return np.stack([np.interp(times, video_time, values[:, c]) for c in range(values.shape[1])], axis=1)
-
-    return np.array([body.configuration(a, e) for a, e in zip(at(arm), at(ee))])
+    """Body configurations (T, nq) at video times (s) (the lead-in from initial_q is not drawn)."""
+    arm, ee = commanded_at(commands, times)
+    return np.array([body.configuration(a, e) for a, e in zip(arm, ee)])
 
 
 def composite(frame: np.ndarray, robot: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from services.gateway import problems
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
 from services.gateway.views import plan_json
-from services.gateway.routes import executions, extractions, health, plans, viewer
+from services.gateway.routes import executions, exports, extractions, health, plans, viewer
 from shared.queue import connect, connect_async
 from shared.records import PlanRecords
 from shared.retention import sweep
@@ -56,6 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(plans.router)
     app.include_router(extractions.router)
     app.include_router(executions.router)
+    app.include_router(exports.router)
     app.include_router(viewer.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
