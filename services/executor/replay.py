@@ -6,7 +6,8 @@ them with the camera of the first frame C0: pose from the calibration the execut
 the camera sits at t looking along M's third column), the trajectory's intrinsics. C0 serves every frame: the
 extractor measures camera motion only as a flag and a direction, without a metric path.
 
-Rendering runs headless on EGL (Mesa's software rasteriser where no GPU is present).
+Rendering runs headless on EGL (Mesa's software rasteriser where no GPU is present), with a simple headlight
+shader and no multisampling (see below), so that a frame takes tens of milliseconds on one core.
 """
 
 import os
@@ -17,12 +18,16 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 from collections.abc import Callable  # noqa: E402  (after the platform is chosen)
 from dataclasses import dataclass  # noqa: E402
 from functools import cache  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import coal  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 import pyrender  # noqa: E402
+import pyrender.renderer  # noqa: E402
 import trimesh  # noqa: E402
+from OpenGL import GL  # noqa: E402
+from pyrender.shader_program import ShaderProgramCache  # noqa: E402
 
 from services.executor.body import RobotBody, load_body  # noqa: E402
 from services.executor.exports.plan_data import commanded_at  # noqa: E402
@@ -33,6 +38,27 @@ OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """OpenCV camera axes (x right, y down, z forward) to OpenGL's (x right, y up, z backward)."""
 
 Z_NEAR, Z_FAR = 0.02, 20.0  # m
+AMBIENT = 0.35  # share of a surface's colour lit without the headlight
+HEADLIGHT_SHADER = Path(__file__).resolve().parent / "shaders" / "headlight.frag"
+
+
+def _single_sample(target: int, samples: int, internal_format: int, width: int, height: int) -> None:
+    GL.glRenderbufferStorageMultisample(target, 0, internal_format, width, height)
+
+
+# pyrender hard-codes 4x multisampling of its frame buffer; on a software rasteriser that doubles a frame's time,
+# for edges that the H.264 encoding blurs anyway. Only this process (an executor worker) renders with pyrender.
+pyrender.renderer.glRenderbufferStorageMultisample = _single_sample
+
+
+class _HeadlightShaders(ShaderProgramCache):
+    """pyrender's shaders, with HEADLIGHT_SHADER for lit meshes (an absolute path wins in os.path.join)."""
+
+    def get_program(self, vertex_shader: str, fragment_shader: str, geometry_shader: str | None = None,
+                    defines: dict | None = None) -> object:
+        if fragment_shader == "mesh.frag":
+            fragment_shader = str(HEADLIGHT_SHADER)
+        return super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
 
 
 def _primitive(shape: coal.CollisionGeometry) -> trimesh.Trimesh:
@@ -121,11 +147,10 @@ class RobotRenderer:
     camera_in_r: np.ndarray  # 4x4, OpenGL camera pose in R (camera_pose)
 
     def __post_init__(self) -> None:
-        self.scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.35, 0.35, 0.35])
+        self.scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[AMBIENT] * 3)
         k = self.intrinsics
         camera = pyrender.IntrinsicsCamera(k.fx, k.fy, k.cx, k.cy, znear=Z_NEAR, zfar=Z_FAR)
-        camera_node = self.scene.add(camera, pose=self.camera_in_r)
-        self.scene.add(pyrender.DirectionalLight(intensity=3.0), parent_node=camera_node)  # a headlight
+        self.scene.add(camera, pose=self.camera_in_r)
         self.nodes: list[list[pyrender.Node]] = [
             [self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False)) for mesh in meshes]
             for _, meshes in robot_meshes(self.body.profile.name)
@@ -133,6 +158,7 @@ class RobotRenderer:
         self._data = self.body.model.createData()
         self._visual_data = pin.GeometryData(self.body.visual)
         self._renderer = pyrender.OffscreenRenderer(self.width, self.height)
+        self._renderer._renderer._program_cache = _HeadlightShaders()  # before the first frame compiles any
 
     def pose(self, q: np.ndarray) -> None:
         """Place every visual for body configuration q."""

@@ -17,6 +17,7 @@ from shared.robots import inspire_hand
 
 URDF = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
 WRIST_LINK = "right_wrist_yaw_link"
+STOCK_HAND_LINK = "right_rubber_hand"
 
 # Flange: the hand's mounting face (`base`) at the point where Unitree's URDF mounts the stock right hand
 # (`right_hand_palm_joint`, 41.5 mm along the wrist yaw link's x), turned so that the fingers (base +z) point
@@ -72,6 +73,10 @@ def build_body(package_dir: str) -> tuple[pin.Model, pin.GeometryModel, pin.Geom
     """G1 and the Inspire hand with collision and visual geometry (the hand's palm primitives for both, and
     capsules for its fingers in the visual model)."""
     g1, g1_collision, g1_visual = pin.buildModelsFromUrdf(str(robot_file(URDF)), package_dir)
+    for geometry in (g1_collision, g1_visual):  # the Inspire hand replaces the stock right hand
+        for obj in list(geometry.geometryObjects):
+            if g1.frames[obj.parentFrame].name == STOCK_HAND_LINK:
+                geometry.removeGeometryObject(obj.name)
     text = inspire_hand.urdf("right")
     hand = pin.buildModelFromXML(text)
     hand_collision = pin.buildGeomFromUrdfString(hand, text, pin.GeometryType.COLLISION)
