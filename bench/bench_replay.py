@@ -31,19 +31,16 @@ from services.executor.execute import execute
 from services.executor.model import load_robot
 from services.executor.replay import composite, configurations, renderer_for, robot_meshes
 from shared.schemas.commands import ExecutionRequest
-from shared.schemas.common import Calibration
-from tests.executor.fk_trajectories import FPS, joint_path, trajectory_from_poses, wrist_poses_c0
+from tests.executor.fk_trajectories import FPS, FRONT_CAMERA, joint_path, trajectory_from_poses, wrist_poses_c0
 
 WIDTH, HEIGHT = 832, 480
-CAMERA = Calibration(rotation=[[0, 0, -1], [1, 0, 0], [0, -1, 0]], translation=[1.6, 0.0, 0.4])
-"""A level camera 1.6 m in front of the robot, looking back at it: the whole robot in view."""
 
 
 def bench(robot_name: str, frames: int) -> None:
     robot = load_robot(robot_name)
     q = joint_path(robot, np.random.default_rng(7), frames, speed=1.0)
-    trajectory = trajectory_from_poses(wrist_poses_c0(robot, q, CAMERA))
-    commands = execute(ExecutionRequest(trajectory=trajectory, robot=robot_name, calibration=CAMERA))
+    trajectory = trajectory_from_poses(wrist_poses_c0(robot, q, FRONT_CAMERA))
+    commands = execute(ExecutionRequest(trajectory=trajectory, robot=robot_name, calibration=FRONT_CAMERA))
     wall, cpu = time.perf_counter(), time.process_time()
     robot_meshes(robot_name)
     renderer = renderer_for(commands, trajectory.intrinsics, WIDTH, HEIGHT)

@@ -1,7 +1,7 @@
 """`lvp execute`: robot commands from a hand trajectory file, without the service.
 
     lvp execute trajectory.json --robot franka_panda [--calibration calib.json] [--initial-q Q1 ... Q7]
-                [--min-reached-fraction 0.9] -o commands.json
+                [--min-reached-fraction 0.9] [--table-height 0.0] -o commands.json
 
 Exit status: 0 succeeded, 1 the plan failed (the commands document, status "failed", is still written),
 2 invalid input. Mount it in another parser with `add_arguments` and `run`, or call `main(argv)`.
@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--initial-q", nargs="+", metavar="Q", help="current joint positions, rad (space- or comma-separated)"
     )
     parser.add_argument("--min-reached-fraction", type=float, default=0.9)
+    parser.add_argument("--table-height", type=float, help="table plane height in the robot frame, m (default: the "
+                                                           "robot profile's)")
     parser.add_argument("-o", "--output", default="-", help="commands.json path ('-': standard output)")
     return parser
 
@@ -40,7 +42,9 @@ def _summary(commands: RobotCommands) -> str:
         f"{commands.status}: {len(commands.points)} points at {commands.control_hz:g} Hz over "
         f"{commands.limits.duration:.2f} s, {commands.ik.reached_fraction:.1%} of waypoints reached, peak "
         f"{commands.limits.peak_velocity_fraction:.0%} of velocity and "
-        f"{commands.limits.peak_acceleration_fraction:.0%} of acceleration limits"
+        f"{commands.limits.peak_acceleration_fraction:.0%} of acceleration limits, "
+        f"{commands.collisions.colliding_points} colliding points "
+        f"(closest {commands.collisions.min_distance * 1000:.0f} mm)"
     )
 
 
@@ -58,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
                 "calibration": json.loads(args.calibration.read_text()) if args.calibration else None,
                 "initial_q": _floats(args.initial_q) if args.initial_q else None,
                 "min_reached_fraction": args.min_reached_fraction,
+                "table_height": args.table_height,
             }
         )
         commands = execute(request)

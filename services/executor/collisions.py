@@ -2,7 +2,7 @@
 coal), reported per point and in a summary.
 
 Pairs checked: two bodies that can move relative to each other (not on the same joint, not on a joint and its
-parent, not both part of the fixed rest of the robot), not two fingers of the end effector, not disabled by the
+parent or its parent's parent, not both part of the fixed rest of the robot), not two fingers of the end effector, not disabled by the
 robot's SRDF, that are apart at the profile's comfortable posture (the
 meshes of some neighbours overlap by construction there), and the table against every moving body. The table is a
 box whose top face is the table plane, reaching forward from the profile's table front.
@@ -40,12 +40,16 @@ def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
     return model.frames[geometry.parentFrame].name
 
 
-def _movable(body: RobotBody, a: pin.GeometryObject, b: pin.GeometryObject) -> bool:
+def _checked(body: RobotBody, a: pin.GeometryObject, b: pin.GeometryObject) -> bool:
     ja, jb = a.parentJoint, b.parentJoint
     parents = body.model.parents
+    # A body and its parent's parent: between them sits one short link, of a wrist or a shoulder, whose joint
+    # limits keep them apart; the URDF's coarse hulls of the two overlap there (G1: wrist roll and wrist yaw
+    # links at some wrist pitches) and would report collisions the robot cannot have.
+    related = jb in {parents[ja], parents[parents[ja]]} or ja in {parents[jb], parents[parents[jb]]}
     # Two fingers of the end effector may touch: a gripper's jaws meet when it closes on nothing.
     fingers = body.ee_joints
-    return ja != jb and parents[ja] != jb and parents[jb] != ja and not (ja in fingers and jb in fingers)
+    return ja != jb and not related and not (ja in fingers and jb in fingers)
 
 
 def _convex(geometry: pin.GeometryModel) -> pin.GeometryModel:
@@ -75,7 +79,7 @@ def build_scene(body: RobotBody, table_height: float) -> Scene:
     objects = list(geometry.geometryObjects)
     for i in range(table_id):
         for j in range(i + 1, table_id):
-            if _movable(body, objects[i], objects[j]) and not _touching(body, data, objects[i], objects[j]):
+            if _checked(body, objects[i], objects[j]) and not _touching(body, data, objects[i], objects[j]):
                 geometry.addCollisionPair(pin.CollisionPair(i, j))
         if objects[i].parentJoint != 0 and names[i] not in table.resting_links:
             geometry.addCollisionPair(pin.CollisionPair(i, table_id))

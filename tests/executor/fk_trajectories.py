@@ -16,6 +16,9 @@ from shared.schemas.trajectory import HandTrajectory
 
 FPS = 16.0
 
+FRONT_CAMERA = Calibration(rotation=[[0, 0, -1], [1, 0, 0], [0, -1, 0]], translation=[1.6, 0.0, 0.4])
+"""A level camera 1.6 m in front of the robot base, 40 cm up, looking back at it: the whole robot in view."""
+
 
 def random_calibration(rng: np.random.Generator) -> Calibration:
     """A random proper rotation and a translation within a metre."""

@@ -49,7 +49,7 @@ def test_an_arm_rolled_into_the_torso_collides_and_the_comfortable_posture_does_
     inward = np.zeros(7)
     inward[1] = 0.5  # right shoulder roll toward the body
     folded = checker.check(body.configuration(inward, body.open_command()))
-    assert CollisionPair(a="torso_link", b="right_shoulder_roll_link") in folded.collisions
+    assert CollisionPair(a="torso_link", b="right_elbow_link") in folded.collisions
     assert folded.min_distance < 0
 
 

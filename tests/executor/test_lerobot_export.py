@@ -22,7 +22,8 @@ FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet", "meta/episod
 def test_lerobot_dataset_reads_back_in_the_v3_layout(robot_name: str, dim: int) -> None:
     plan = small_plan(robot_name)
     with tarfile.open(fileobj=io.BytesIO(lerobot_tar(plan, "pick up the cup"))) as tar:
-        files = {m.name.split("/", 1)[1]: tar.extractfile(m).read() for m in tar.getmembers()}  # type: ignore[union-attr]
+        files = {m.name.split("/", 1)[1]: tar.extractfile(m).read()  # type: ignore[union-attr]
+                 for m in tar.getmembers()}
     assert set(files) == set(FILES)
     info = json.loads(files["meta/info.json"])
     n = len(plan.frames)

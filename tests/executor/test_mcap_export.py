@@ -10,7 +10,8 @@ from mcap_ros2.decoder import DecoderFactory
 from PIL import Image
 
 from services.executor.exports.mcap_export import TOPICS, mcap_bytes
-from tests.executor.export_plans import CALIBRATION, small_plan
+from tests.executor.export_plans import small_plan
+from tests.executor.fk_trajectories import FRONT_CAMERA
 
 SCHEMAS = {
     TOPICS["arm"]: "trajectory_msgs/msg/JointTrajectory",
@@ -43,7 +44,7 @@ def test_mcap_reads_back_with_ros2_schemas_and_plan_timestamps(robot_name: str, 
     assert len(hand.joint_names) == hand_joints and len(hand.points) == len(commands.points)
     wrist = messages[TOPICS["wrist"]]
     assert len(wrist) == len(plan.trajectory.frames)
-    m, t = np.array(CALIBRATION.rotation), np.array(CALIBRATION.translation)
+    m, t = np.array(FRONT_CAMERA.rotation), np.array(FRONT_CAMERA.translation)
     for (message, pose), frame in zip(wrist, plan.trajectory.frames):
         assert message.log_time == start + round(frame.t * 1e9)
         assert pose.header.stamp.sec * 10**9 + pose.header.stamp.nanosec == message.log_time

@@ -13,12 +13,8 @@ from services.executor.replay import configurations, render_replay, renderer_for
 from shared.geometry import project
 from shared.robots import inspire_hand
 from shared.schemas.commands import ExecutionRequest, RobotCommands
-from shared.schemas.common import Calibration
 from shared.schemas.trajectory import HandTrajectory
-from tests.executor.fk_trajectories import FPS, joint_path, trajectory_from_poses, wrist_poses_c0
-
-FRONT_CAMERA = Calibration(rotation=[[0, 0, -1], [1, 0, 0], [0, -1, 0]], translation=[1.6, 0.0, 0.4])
-"""A level camera 1.6 m in front of the robot base, 40 cm up, looking back at it."""
+from tests.executor.fk_trajectories import FPS, FRONT_CAMERA, joint_path, trajectory_from_poses, wrist_poses_c0
 
 FRAMES = 12
 PIXEL_TOLERANCE = 3.0
