@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from services.executor.execute import execute
 from services.executor.model import load_robot
-from services.executor.replay import composite, configurations, renderer_for, robot_meshes
+from services.executor.replay import composite, configurations, renderer_for
+from services.executor.visual_meshes import robot_meshes
 from shared.schemas.commands import ExecutionRequest
 from tests.executor.fk_trajectories import FPS, FRONT_CAMERA, joint_path, trajectory_from_poses, wrist_poses_c0
 

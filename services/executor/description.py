@@ -3,7 +3,6 @@ commands refer to, so that a reader can replay them without reading this code.""
 
 from importlib import metadata
 
-import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 

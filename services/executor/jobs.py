@@ -12,8 +12,9 @@ from services.executor.execute import execute, warm_up
 from services.executor.exports.lerobot_export import lerobot_tar
 from services.executor.exports.mcap_export import mcap_bytes
 from services.executor.exports.plan_data import PlanData
-from services.executor.replay import render_replay, robot_meshes
+from services.executor.replay import render_replay
 from services.executor.robots import PROFILES
+from services.executor.visual_meshes import robot_meshes
 from shared.errors import InvalidInput, LVPError
 from shared.jobs import JobContext, current_connection, problem_for, publish_artifacts, run_job
 from shared.records import PlanRecords

@@ -8,11 +8,12 @@ from playwright.sync_api import Page
 
 from cli.stack import Stack
 from tests.browser import test_viewer
-from tests.browser.test_viewer import PLAN_TIMEOUT_MS, browser, client, open_plan, page  # noqa: F401 (fixtures)
+from tests.browser.test_viewer import PLAN_TIMEOUT_MS, open_plan
 from tests.conftest import API_KEY
 from tests.test_plans_e2e import submit
 
 pytestmark = test_viewer.pytestmark  # skipped, or failed under LVP_REQUIRE_BROWSER, without Chromium
+browser, page, client = test_viewer.browser, test_viewer.page, test_viewer.client  # the viewer tests' fixtures
 
 SERIES = "id => Chart.getChart(document.getElementById(id)).data.datasets.filter(d => !d.limit).length"
 

@@ -93,7 +93,17 @@ def test_robot_commands_rejects_inconsistent_documents() -> None:
               "median_solve_time_ms": 0.0, "max_solve_time_ms": 0.0}
     limits = {"joints": [], "peak_velocity_fraction": 0.0, "peak_acceleration_fraction": 0.0, "duration": 0.0,
               "lead_in_duration": 0.0, "video_duration": 0.0, "slowdown": 1.0}
-    document = {"schema": "lvp.robot_commands/v1", "robot": "franka_panda", "status": "succeeded",
+    pose = {"position": [0.0, 0.0, 0.1], "quaternion_wxyz": [1.0, 0.0, 0.0, 0.0]}
+    description = {"urdf_name": "panda", "urdf": "panda.urdf", "package": "example-robot-data==6.0.0",
+                   "attachments": [], "base_frame": "b", "end_effector_frame": "e", "flange_frame": "f",
+                   "tcp_offset": pose, "wrist_to_end_effector": pose,
+                   "end_effector": {"kind": "parallel_gripper", "finger_joints": ["f1", "f2"], "max_width": 0.08}}
+    clear = {"min_distance": 0.1, "closest": {"a": "l1", "b": "table"}, "collisions": []}
+    collisions = {"table_height": 0.0, "table_height_source": "profile", "margin": 0.002, "pairs_checked": 1,
+                  "points": [clear, clear], "colliding_points": 0, "min_distance": 0.1,
+                  "closest": {"a": "l1", "b": "table"}}
+    document = {"schema": "lvp.robot_commands/v1", "robot": "franka_panda", "description": description,
+                "status": "succeeded", "collisions": collisions,
                 "control_hz": 15.0, "joint_names": ["j"], "points": [point, {**point, "time_from_start": 0.1}],
                 "end_effector": {"kind": "parallel_gripper", "source": "fallback_open", "width": [0.08, 0.08],
                                  "max_width": 0.08},
@@ -105,6 +115,7 @@ def test_robot_commands_rejects_inconsistent_documents() -> None:
         ({"joint_names": ["a", "b"]}, "1 positions for 2 joints"),
         ({"end_effector": {**document["end_effector"], "width": [0.08]}}, "1 entries for 2 points"),
         ({"points": [{**point, "velocities": [float("inf")]}, point]}, "finite"),
+        ({"collisions": {**collisions, "points": [clear]}}, "collisions has 1 entries for 2 points"),
     ):
         with pytest.raises(ValidationError, match=match):
             RobotCommands.model_validate({**document, **change})
