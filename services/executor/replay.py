@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 import pyrender  # noqa: E402
 import pyrender.renderer  # noqa: E402
+import trimesh  # noqa: E402
 from OpenGL import GL  # noqa: E402
 from pyrender.shader_program import ShaderProgramCache  # noqa: E402
 
@@ -81,9 +82,20 @@ class RobotRenderer:
         k = self.intrinsics
         camera = pyrender.IntrinsicsCamera(k.fx, k.fy, k.cx, k.cy, znear=Z_NEAR, zfar=Z_FAR)
         self.scene.add(camera, pose=self.camera_in_r)
+        # Visuals on the fixed rest of the robot (joint 0: a G1's legs, torso, other arm) never move: they become one
+        # mesh, placed once, because pyrender's cost per draw call (set from Python) is a frame's largest.
+        objects = self.body.visual.geometryObjects
+        fixed = [m.copy().apply_transform(objects[i].placement.homogeneous)
+                 for i, (_, meshes) in enumerate(robot_meshes(self.body.profile.name))
+                 if objects[i].parentJoint == 0 for m in meshes]
+        if fixed:
+            self.scene.add(pyrender.Mesh.from_trimesh(trimesh.util.concatenate(fixed), smooth=False))
+        self.moving = [i for i in range(len(objects)) if objects[i].parentJoint != 0]
+        self.names = [objects[i].name for i in self.moving]
         self.nodes: list[list[pyrender.Node]] = [
-            [self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False)) for mesh in meshes]
-            for _, meshes in robot_meshes(self.body.profile.name)
+            [self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False))
+             for mesh in robot_meshes(self.body.profile.name)[i][1]]
+            for i in self.moving
         ]
         self._data = self.body.model.createData()
         self._visual_data = pin.GeometryData(self.body.visual)
@@ -94,8 +106,8 @@ class RobotRenderer:
         """Place every visual for body configuration q."""
         pin.forwardKinematics(self.body.model, self._data, q)
         pin.updateGeometryPlacements(self.body.model, self._data, self.body.visual, self._visual_data)
-        for nodes, placement in zip(self.nodes, self._visual_data.oMg):
-            matrix = placement.homogeneous
+        for nodes, i in zip(self.nodes, self.moving):
+            matrix = self._visual_data.oMg[i].homogeneous
             for node in nodes:
                 self.scene.set_pose(node, matrix)
 
@@ -106,12 +118,11 @@ class RobotRenderer:
         return colour, depth
 
     def segment(self, q: np.ndarray, geometry_names: set[str]) -> np.ndarray:
-        """Mask (H, W) of the pixels where the named visuals are the nearest surface."""
+        """Mask (H, W) of the pixels that the named moving visuals cover (the others are not drawn in it)."""
         self.pose(q)
-        colours = {node: (255, 255, 255) for (name, _), nodes in
-                   zip(robot_meshes(self.body.profile.name), self.nodes) if name in geometry_names for node in nodes}
-        others = {node: (0, 0, 0) for nodes in self.nodes for node in nodes if node not in colours}
-        mask, _ = self._renderer.render(self.scene, flags=pyrender.RenderFlags.SEG, seg_node_map={**colours, **others})
+        colours = {node: (255, 255, 255) for name, nodes in zip(self.names, self.nodes) if name in geometry_names
+                   for node in nodes}
+        mask, _ = self._renderer.render(self.scene, flags=pyrender.RenderFlags.SEG, seg_node_map=colours)
         return mask[..., 0] > 127
 
     def close(self) -> None:
