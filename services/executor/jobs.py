@@ -1,4 +1,5 @@
-"""The executor's jobs: a plan's execution step, and executions asked for over HTTP (answered synchronously).
+"""The executor's jobs: a plan's execution and replay steps, and executions asked for over HTTP (answered
+synchronously).
 
 Every job reads the hand trajectory from the store and writes the commands document there, also when the plan
 fails for too few reached waypoints, so that the report stays downloadable.
@@ -10,6 +11,12 @@ from pydantic import ValidationError
 
 from services.executor.errors import ExecutionFailed
 from services.executor.execute import execute, warm_up
+from services.executor.exports.lerobot_export import lerobot_tar
+from services.executor.exports.mcap_export import mcap_bytes
+from services.executor.exports.plan_data import PlanData
+from services.executor.replay import render_replay
+from services.executor.robots import PROFILES
+from services.executor.visual_meshes import robot_meshes
 from shared.errors import InvalidInput, LVPError, StageFailed
 from shared.jobs import JobContext, current_connection, problem_for, publish_artifacts, run_job
 from shared.records import PlanRecords
@@ -18,13 +25,17 @@ from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
 from shared.stages import PROBLEM, candidate_folder
 from shared.store import LocalStore, open_store
+from shared.video import encode_mp4
 
 BACKEND = "pinocchio"
+REPLAY_BACKEND = "pyrender"
 
 
 def setup() -> None:
-    """Load every robot model once per worker process."""
+    """Load every robot model, and the meshes the replay draws, once per worker process."""
     warm_up()
+    for name in PROFILES:
+        robot_meshes(name)
 
 
 def execute_plan(plan_id: str, job_name: str) -> dict:
@@ -59,6 +70,37 @@ def _execute_candidate(ctx: JobContext) -> None:
     except StageFailed as error:
         problem = problem_for(error, f"/v1/plans/{ctx.plan_id}/artifacts/{folder}/commands.json")
         ctx.put(f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())
+
+
+def replay_plan(plan_id: str, job_name: str) -> dict:
+    """RQ job: the step after the executor -> replay.mp4 (the robot over the plan) and replay_sbs.mp4."""
+    return run_job(plan_id, job_name, _replay_plan, backend=REPLAY_BACKEND)
+
+
+def _replay_plan(ctx: JobContext) -> None:
+    plan = PlanData.load(ctx.store, ctx.plan_id)
+    replay, side_by_side = render_replay(plan.frames, plan.frame_times, plan.commands, plan.trajectory.intrinsics,
+                                         on_frame=lambda f: ctx.progress(0.9 * f))
+    ctx.put("replay.mp4", encode_mp4(replay, plan.trajectory.fps))
+    ctx.put("replay_sbs.mp4", encode_mp4(side_by_side, plan.trajectory.fps))
+
+
+EXPORTS = {"mcap": "exports/plan.mcap", "lerobot": "exports/lerobot.tar"}
+"""Where each export format is written; exports are derived from the artifacts and not listed in the manifest."""
+
+
+def export_plan(plan_id: str, export_format: str) -> dict:
+    """RQ job behind GET /v1/plans/{id}/export: write the export to the store; returns {"artifact": name}."""
+    store = open_store(get_settings().store)
+    record = PlanRecords(current_connection()).get(plan_id)
+    plan = PlanData.load(store, plan_id)
+    if export_format == "mcap":
+        data = mcap_bytes(plan)
+    else:
+        task = " then ".join(record.spec.instructions) if record is not None else ""
+        data = lerobot_tar(plan, task)
+    store.put(plan_id, EXPORTS[export_format], data)
+    return {"artifact": EXPORTS[export_format]}
 
 
 def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:

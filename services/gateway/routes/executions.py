@@ -25,7 +25,7 @@ MAX_REQUEST_BYTES = 16 * 1024 * 1024
 RESPONSES = {**ERRORS, 409: ERRORS[422], 503: ERRORS[422]}
 
 
-def _ask_executor(answers: Redis, func: str, *args: object) -> dict:
+def ask_executor(answers: Redis, func: str, *args: object) -> dict:
     """The executor's answer; `answers` is the client whose reads outlast ANSWER_TIMEOUT_S."""
     job: Job = queue("executor", answers).enqueue_call(func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60,
                                                        failure_ttl=3600)
@@ -45,7 +45,7 @@ def _ask_executor(answers: Redis, func: str, *args: object) -> dict:
 async def create_execution(request: ExecutionRequest, answers: AnswersDep) -> JSONResponse:
     """Robot commands for a hand trajectory (lvp.hand_trajectory/v1) on a robot, with optional calibration and
     the robot's current configuration."""
-    answer = await run_in_threadpool(_ask_executor, answers, "services.executor.jobs.execute_document",
+    answer = await run_in_threadpool(ask_executor, answers, "services.executor.jobs.execute_document",
                                      request.model_dump(mode="json", by_alias=True))
     if "problem" in answer:
         raise Relayed({**answer["problem"], "report": answer.get("commands")})
@@ -60,7 +60,7 @@ async def create_plan_execution(plan: PlanDep, store: StoreDep, redis: RedisDep,
         raise Conflict(f"plan {plan.spec.id} has no trajectory yet (status {plan.status})")
     number = await run_in_threadpool(redis.incr, f"lvp:plan:{plan.spec.id}:executions")
     name = f"executions/{number}/commands.json"
-    answer = await run_in_threadpool(_ask_executor, answers, "services.executor.jobs.execute_for_plan",
+    answer = await run_in_threadpool(ask_executor, answers, "services.executor.jobs.execute_for_plan",
                                      plan.spec.id, name, request.model_dump(mode="json"))
     document = store.get(plan.spec.id, name) if answer.get("artifact") else None
     headers = {"Location": f"/v1/plans/{plan.spec.id}/artifacts/{name}"} if document else None
