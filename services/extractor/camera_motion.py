@@ -6,7 +6,9 @@ Two steps, so that one video's tracking serves any intrinsics:
    check; when too few survive, the previous frame becomes the new anchor. Also the camera-motion score.
 2. camera_poses: each frame's correspondences with its anchor give the camera's rotation (and translation
    direction) by RANSAC on the essential matrix, or by a rotation-only fit when the background barely moves or
-   moves as a pure rotation would move it; rotations compose across anchors.
+   moves as a pure rotation would move it; rotations compose across anchors. A frame whose background gives no
+   usable geometry (a still or textureless scene, too few features, points the essential matrix cannot be solved
+   for) is taken as not moving relative to its anchor and counted in `degenerate_frames`; never an exception.
 
 Conventions: `rotations[t]` is R_{0<-t}, the rotation taking camera-t coordinates to C0 (p_C0 = R p_Ct + t);
 `translation_directions[t]` is the unit direction of the camera-t centre as seen from its anchor, in C0, or zero
@@ -65,6 +67,8 @@ class CameraMotionResult:
     """Mean Farneback flow magnitude, 256x256 pixels per 1/4 s, hand masked."""
     threshold: float
     flagged: bool
+    degenerate_frames: int
+    """Frames (after the first) without usable background geometry, taken as not moving."""
 
     def quaternions_wxyz(self) -> np.ndarray:
         return Rotation.from_matrix(self.rotations).as_quat(scalar_first=True)
@@ -133,17 +137,25 @@ def camera_poses(tracks: BackgroundTracks, k: np.ndarray) -> CameraMotionResult:
     count = len(tracks.anchors)
     rotations = np.repeat(np.eye(3)[None], count, axis=0)
     directions = np.zeros((count, 3))
+    degenerate = 0
     for t in range(1, count):
         points0, points = tracks.pairs[t]
         if len(points0) == 0:
             rotations[t] = rotations[t - 1]
+            degenerate += 1
             continue
         anchor_rotation = rotations[tracks.anchors[t]]
-        relative, direction = _relative_pose(points0, points, k_small)
+        pose = _relative_pose(points0, points, k_small)
+        if pose is None:
+            rotations[t] = anchor_rotation
+            degenerate += 1
+            continue
+        relative, direction = pose
         # relative is R_{t<-anchor}; the camera-t axes in C0 are R_{0<-anchor} R_{anchor<-t}.
         rotations[t] = anchor_rotation @ relative.T
         directions[t] = anchor_rotation @ direction
-    return CameraMotionResult(rotations, directions, tracks.score, SCORE_THRESHOLD, tracks.score > SCORE_THRESHOLD)
+    return CameraMotionResult(rotations, directions, tracks.score, SCORE_THRESHOLD, tracks.score > SCORE_THRESHOLD,
+                              degenerate)
 
 
 def _corners(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -164,18 +176,27 @@ def _track(previous: np.ndarray, current: np.ndarray, anchor_points: np.ndarray,
     return anchor_points[good], forward[good]
 
 
-def _relative_pose(points0: np.ndarray, points: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R_{t<-anchor} and the unit translation direction of camera t in the anchor's frame (zero if none)."""
+def _relative_pose(points0: np.ndarray, points: np.ndarray,
+                   k: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """R_{t<-anchor} and the unit translation direction of camera t in the anchor's frame (zero if none); None
+    when the points do not determine a pose."""
     flow = np.linalg.norm(points - points0, axis=1)
     if np.median(flow) < STATIC_FLOW_PX:
         return np.eye(3), np.zeros(3)
     rotation, residual_px = _rotation_only(points0, points, k)
     if residual_px < ROTATION_ONLY_PX:
         return rotation, np.zeros(3)
-    essential, inliers = cv2.findEssentialMat(points0, points, k, cv2.RANSAC, 0.999, 0.3)
-    if essential is None or essential.shape != (3, 3):
-        return rotation, np.zeros(3)
-    _, r, t, _ = cv2.recoverPose(essential, points0, points, k, mask=inliers)
+    try:
+        essential, inliers = cv2.findEssentialMat(points0, points, k, cv2.RANSAC, 0.999, 0.3)
+        if essential is None or essential.shape != (3, 3):
+            return rotation, np.zeros(3)
+        count, r, t, _ = cv2.recoverPose(essential, points0, points, k, mask=inliers)
+    except cv2.error:
+        # OpenCV's five-point solver asserts on degenerate configurations (collinear or coincident points, a
+        # planar scene seen without parallax): nothing here determines a pose.
+        return None
+    if count == 0:
+        return None
     # recoverPose gives x_t = R x_anchor + t: the camera-t centre in the anchor frame is -R^T t.
     centre = -r.T @ t.ravel()
     return r, centre / np.linalg.norm(centre)

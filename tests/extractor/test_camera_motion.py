@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from services.extractor.camera_motion import SCORE_THRESHOLD, camera_poses, track_background
+from services.extractor.camera_motion import SCORE_THRESHOLD, BackgroundTracks, camera_poses, track_background
 from services.extractor.lifting import camera_matrix
 from tests.extractor.stub_stages import tabletop
 
@@ -60,3 +60,23 @@ def test_translation_direction_of_a_moving_camera_over_a_deep_scene() -> None:
     angles = np.degrees(np.arccos(np.clip(motion.translation_directions[8:] @ direction, -1, 1)))
     assert np.median(angles) < 5.0, np.median(angles)
     assert np.degrees(Rotation.from_matrix(motion.rotations[-1]).magnitude()) < 0.5
+
+
+def test_background_points_on_one_line_give_no_motion_and_are_counted_not_raised() -> None:
+    # Tracks along one line that move by a couple of pixels (a still camera's jitter on the one edge of a bare
+    # wall): OpenCV's five-point solver asserts on them (solvePoly) rather than returning no solution.
+    rng = np.random.default_rng(0)
+    line = np.c_[np.linspace(10.0, 300.0, 40), np.full(40, 50.0)].astype(np.float32)
+    pairs = [(np.empty((0, 2), np.float32), np.empty((0, 2), np.float32))]
+    pairs += [(line, (line + rng.normal(0.0, 2.0, line.shape)).astype(np.float32)) for _ in range(4)]
+    tracks = BackgroundTracks(np.zeros(5, int), pairs, 320 / 832, 0.0)
+    motion = camera_poses(tracks, K)
+    np.testing.assert_array_equal(motion.rotations, np.eye(3)[None].repeat(5, axis=0))
+    assert motion.degenerate_frames == 4 and not motion.flagged
+
+
+def test_a_blank_background_gives_no_motion_with_every_frame_counted() -> None:
+    blank = np.full((9, 480, 832, 3), 200, np.uint8)
+    motion = camera_poses(track_background(blank, NO_HAND[:9], 16.0), K)
+    np.testing.assert_array_equal(motion.rotations, np.eye(3)[None].repeat(9, axis=0))
+    assert motion.degenerate_frames == 8 and motion.score == 0.0 and not motion.flagged
