@@ -7,6 +7,7 @@ import numpy as np
 
 from services.extractor.camera_motion import CameraMotionResult
 from services.extractor.keypoints import HandTrack
+from services.extractor.lifting import LiftedHand
 from services.extractor.orientation import rotation_matrices
 from services.extractor.retarget_gripper import GripperResult
 from services.extractor.retarget_hand import DexterousResult
@@ -46,7 +47,7 @@ class Reconstruction:
     """(T, 21, 3) completed and smoothed keypoints in C0, meters; keypoint 0 is the wrist."""
     quaternions_wxyz: np.ndarray
     """(T, 4) completed and smoothed palm rotations in C0, sign-continuous."""
-    depth_used: bool
+    lifted: LiftedHand
     camera: CameraMotionResult
     dexterous: DexterousResult
     gripper: GripperResult
@@ -76,6 +77,7 @@ def build_trajectory(r: Reconstruction) -> HandTrajectory:
         wrist = r.keypoints_c0[i, 0]
         frames.append(TrajectoryFrame(
             index=i, t=i / r.fps, detected=detected, interpolated=not bool(r.measured[i]),
+            measured=bool(r.measured[i]),
             confidence=float(r.track.confidence[i]),
             keypoints_uv=r.track.uv[i].tolist() if detected else None,
             keypoints_cam0=r.keypoints_c0[i].tolist(),
@@ -101,11 +103,15 @@ def build_trajectory(r: Reconstruction) -> HandTrajectory:
         score=r.camera.score, threshold=r.camera.threshold, flagged=r.camera.flagged,
         rotations_wxyz=sign_continuous(r.camera.quaternions_wxyz()).tolist(),
         translation_directions=r.camera.translation_directions.tolist(),
+        degenerate_frames=r.camera.degenerate_frames,
     )
+    fit, depth = r.lifted.fit, r.lifted.depth
     quality = Quality(detection_rate=float(r.track.detected.mean()), longest_gap=longest_gap(r.track.detected),
-                      mean_jerk=mean_jerk(r.keypoints_c0[:, 0], r.fps))
+                      mean_jerk=mean_jerk(r.keypoints_c0[:, 0], r.fps), measured_fraction=float(r.measured.mean()),
+                      reprojection_px=float(np.median(fit.residual_px[r.measured])), hand_length_m=fit.hand_length_m,
+                      depth_residual_m=depth.residual_m if depth is not None else None)
     return HandTrajectory(
         fps=r.fps, frame_count=len(frames), width=r.width, height=r.height, intrinsics=r.intrinsics,
-        intrinsics_source=r.intrinsics_source, depth_used=r.depth_used, hand=r.hand, frames=frames,
+        intrinsics_source=r.intrinsics_source, depth_used=r.lifted.depth_used, hand=r.hand, frames=frames,
         retargeting=retargeting, camera_motion=camera, quality=quality,
     )

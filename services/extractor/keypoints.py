@@ -3,7 +3,9 @@
 MediaPipe gives, per detected hand, 21 landmarks in normalised image coordinates, the same 21 in meters around the
 hand's centre ("world landmarks", MediaPipe's own hand-size prior) and a handedness label with its score.
 In mediapipe 1.2.3 the label names the subject's hand in an un-mirrored image (a right hand is "Right"); this
-was checked on the stub planner's rendered right hand.
+was checked on the stub planner's rendered right hand. The label is a guess from appearance, and on hands it was
+not trained on it is often wrong or unsure (scores of 0.5-0.7, whole videos labelled the other side), so it never
+decides alone which detections are kept: the hand is followed by continuity (HandKeypointDetector.track).
 """
 
 import time
@@ -29,6 +31,23 @@ RESET_GAP_MS = 1000
 """Timestamp gap between videos fed to one landmarker (VIDEO mode wants increasing timestamps)."""
 
 
+LINK_HAND_SIZES = 1.5
+"""A detection continues a hand when its keypoints lie within this many hand sizes (wrist to middle MCP) of the
+hand's last detection, on average: a hand moves far less between frames, two hands seldom overlap that much."""
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One hand MediaPipe found in one frame."""
+
+    uv: np.ndarray
+    """(21, 2) keypoints, pixels."""
+    world: np.ndarray
+    """(21, 3) world landmarks, meters."""
+    score: float
+    """MediaPipe's handedness score for the requested side, 0..1."""
+
+
 @dataclass(frozen=True)
 class HandTrack:
     """One hand over T frames as MediaPipe saw it. Undetected frames hold NaN."""
@@ -38,7 +57,8 @@ class HandTrack:
     world: np.ndarray
     """(T, 21, 3) MediaPipe world landmarks, meters, around the hand's centre, camera-aligned axes."""
     confidence: np.ndarray
-    """(T,) MediaPipe's handedness score for the requested side (0 where not detected), 0..1."""
+    """(T,) MediaPipe's handedness score for the requested side (0 where not detected), 0..1: reported, never
+    used to drop a frame."""
     detected: np.ndarray
     """(T,) bool, the requested hand was found."""
     landmarker_s: float
@@ -82,44 +102,41 @@ class HandKeypointDetector:
               on_frame: Callable[[int], None] | None = None) -> HandTrack:
         """Track the `hand` hand through RGB uint8 frames (T, H, W, 3) played at `fps`.
 
-        One hand is tracked first; when most of its detections are the other side (a second hand in the video),
-        the video is tracked again with two hands and the requested side is kept.
+        One hand is tracked first, and every detection of it is kept whatever its label. When most of its labels
+        name the other side, either the labels are wrong or a second hand is in the video: it is tracked again with
+        two hands, the detections are linked into hands by continuity (_follow), and the hand whose labels favour
+        the requested side most is kept; with never two hands at once, that is the one hand there is.
         """
-        track, labels = self._run(frames, fps, 1, hand, on_frame)
-        found = [label for label in labels if label is not None]
-        if found and sum(label == hand for label in found) * 2 < len(found):
-            track, _ = self._run(frames, fps, 2, hand, on_frame)
-        return track
+        detections, spent = self._run(frames, fps, 1, hand, on_frame)
+        scores = [found[0].score for found in detections if found]
+        if scores and sum(score >= 0.5 for score in scores) * 2 < len(scores):
+            detections, more = self._run(frames, fps, 2, hand, on_frame)
+            spent += more
+        return _track_of(_follow(detections), spent)
 
     def _run(self, frames: np.ndarray, fps: float, num_hands: int, hand: HandSide,
-             on_frame: Callable[[int], None] | None) -> tuple[HandTrack, list[HandSide | None]]:
+             on_frame: Callable[[int], None] | None) -> tuple[list[list[Detection]], float]:
+        """Every frame's detections, and the seconds spent inside MediaPipe."""
         landmarker = self._landmarker(num_hands)
         height, width = frames.shape[1:3]
         count = len(frames)
-        uv = np.full((count, NUM_KEYPOINTS, 2), np.nan)
-        world = np.full((count, NUM_KEYPOINTS, 3), np.nan)
-        confidence = np.zeros(count)
-        labels: list[HandSide | None] = [None] * count
         self._reset(landmarker, frames[0])
         spent = self._prime(landmarker, frames[0], fps)
         start = self._clock_ms
+        out: list[list[Detection]] = []
         for i, frame in enumerate(frames):
             image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame))
             tick = time.perf_counter()
             result = landmarker.detect_for_video(image, start + round(i * 1000.0 / fps))
             spent += time.perf_counter() - tick
-            pick = _pick(result, hand, single=num_hands == 1)
-            if pick is not None:
-                j, label, score = pick
-                uv[i] = [(p.x * width, p.y * height) for p in result.hand_landmarks[j]]
-                world[i] = [(p.x, p.y, p.z) for p in result.hand_world_landmarks[j]]
-                confidence[i] = score if label == hand else 1.0 - score
-                labels[i] = label
+            out.append([Detection(np.array([(p.x * width, p.y * height) for p in landmarks]),
+                                  np.array([(p.x, p.y, p.z) for p in world]), _score(categories, hand))
+                        for landmarks, world, categories in zip(result.hand_landmarks, result.hand_world_landmarks,
+                                                                result.handedness)])
             if on_frame is not None:
                 on_frame(i)
         self._clock_ms = start + round(count * 1000.0 / fps)
-        detected = np.isfinite(uv[:, 0, 0])
-        return HandTrack(uv, world, confidence, detected, spent), labels
+        return out, spent
 
     def _prime(self, landmarker: vision.HandLandmarker, first: np.ndarray, fps: float) -> float:
         """Show the landmarker the first frame PRIME_FRAMES times before the video; returns the seconds spent.
@@ -147,15 +164,49 @@ class HandKeypointDetector:
         self._landmarkers.clear()
 
 
-def _pick(result: vision.HandLandmarkerResult, hand: HandSide, single: bool) -> tuple[int, HandSide, float] | None:
-    """Index, side and score of the hand to keep: with one hand tracked, that hand; with two, the best-scored
-    hand of the requested side."""
-    best = None
-    for j, categories in enumerate(result.handedness):
-        top = categories[0]
-        label = LABELS.get(top.category_name)
-        if label is None or (not single and label != hand):
-            continue
-        if best is None or top.score > best[2]:
-            best = (j, label, float(top.score))
-    return best
+def _score(categories: list, hand: HandSide) -> float:
+    """MediaPipe's handedness score for the `hand` side, 0..1 (its top category's score, or one less it)."""
+    top = categories[0]
+    return float(top.score) if LABELS.get(top.category_name) == hand else 1.0 - float(top.score)
+
+
+def _follow(detections: list[list[Detection]]) -> list[Detection | None]:
+    """Per frame, the detection of one hand followed through the video. With never two hands in one frame, that
+    is every detection (the hand may leave the frame and come back anywhere). Otherwise detections are linked into
+    hands by the nearest keypoints to each hand's last detection (within LINK_HAND_SIZES of its size), and the hand
+    whose handedness scores for the requested side sum highest is kept."""
+    if all(len(found) <= 1 for found in detections):
+        return [found[0] if found else None for found in detections]
+    hands: list[dict[int, Detection]] = []
+    for i, found in enumerate(detections):
+        free = list(range(len(hands)))
+        for detection in sorted(found, key=lambda d: -d.score):
+            reach = [(_distance(hands[h][max(hands[h])], detection), h) for h in free]
+            near = [(d, h) for d, h in reach if d <= LINK_HAND_SIZES]
+            if near:
+                h = min(near)[1]
+                hands[h][i] = detection
+                free.remove(h)
+            else:
+                hands.append({i: detection})
+    if not hands:
+        return [None] * len(detections)
+    best = max(hands, key=lambda h: sum(d.score for d in h.values()))
+    return [best.get(i) for i in range(len(detections))]
+
+
+def _distance(a: Detection, b: Detection) -> float:
+    """Mean keypoint distance of two detections over the first one's size (its wrist to middle MCP)."""
+    size = max(float(np.linalg.norm(a.uv[9] - a.uv[0])), 1.0)
+    return float(np.linalg.norm(a.uv - b.uv, axis=1).mean()) / size
+
+
+def _track_of(picked: list[Detection | None], spent: float) -> HandTrack:
+    count = len(picked)
+    uv = np.full((count, NUM_KEYPOINTS, 2), np.nan)
+    world = np.full((count, NUM_KEYPOINTS, 3), np.nan)
+    confidence = np.zeros(count)
+    for i, detection in enumerate(picked):
+        if detection is not None:
+            uv[i], world[i], confidence[i] = detection.uv, detection.world, detection.score
+    return HandTrack(uv, world, confidence, np.isfinite(uv[:, 0, 0]), spent)

@@ -4,8 +4,9 @@
       1. decode the video and check the inputs (intrinsics, depth map, hand side)
       2. track the hand with MediaPipe                          keypoints.HandKeypointDetector
          and the background                                     camera_motion.track_background
-      3. lift the keypoints to meters in the camera frame,      lifting.lift
-         with the wrist rotation (palm frame)
+      3. fit the articulated hand to every frame's keypoints:   lifting.lift (hand_fit, depth_fit)
+         meters in the camera frame, the wrist rotation (palm
+         frame), which frames the model explains (measured)
       4. the camera's motion, poses rotated into C0              camera_motion.camera_poses
       5. rotations as quaternions                               orientation
       6. fill missing frames, causal Savitzky-Golay             smoothing
@@ -42,12 +43,6 @@ from shared.video import decode_frames, probe
 ProgressCallback = Callable[[float], None]
 """Called with the extraction's progress in 0..1 between frames; may raise to stop (shared.errors.JobCanceled)."""
 
-MIN_CONFIDENCE = 0.8
-"""Frames whose handedness score for the requested side is below this are treated as missing (filled in by
-smoothing). A low score means MediaPipe is unsure of the hand's shape: on the stub planner's reach-grasp-lift
-stages (20 seeds) the frames scored 0.05-0.57 were those whose 2D keypoints were 20-90 px off, while frames with
-keypoints within a few pixels mostly scored above 0.85. At 0.05 the bad frames were measured and made most of the
-spurious grasp events; 0.8 drops them at the cost of a few good, low-scored frames."""
 TRACKING_SHARE = 0.85
 """Share of the progress the MediaPipe pass accounts for (the rest takes a few percent of the time)."""
 
@@ -69,7 +64,6 @@ class ExtractorConfig:
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
-    min_confidence: float = MIN_CONFIDENCE
 
 
 class Extractor:
@@ -131,12 +125,12 @@ class Extractor:
         o, track, hand, fps = observation, observation.track, observation.hand, observation.fps
         count = track.frames
         kmat = camera_matrix(k.fx, k.fy, k.cx, k.cy)
-        lifted = lift(track, kmat, depth_m, self.config.lift)
+        lifted = lift(track, kmat, hand, depth_m, self.config.lift)
         motion = camera_motion.camera_poses(o.background, kmat)
-        measured = track.detected & (track.confidence >= self.config.min_confidence) & ~lifted.outliers
+        measured = lifted.measured
         if not measured.any():
-            raise StageFailed(f"the {hand} hand was found but never with confidence >= "
-                              f"{self.config.min_confidence} and a palm fit that is not an outlier", frames=count)
+            raise StageFailed(f"the {hand} hand was found in {int(track.detected.sum())} of {count} frames but the "
+                              "hand model explained its keypoints in none of them", frames=count)
         # Camera translation has no scale without per-frame depth: poses are rotated into C0 only.
         keypoints_c0 = np.einsum("tij,tkj->tki", motion.rotations, lifted.keypoints)
         config = self.config.smoothing
@@ -156,7 +150,7 @@ class Extractor:
         return build_trajectory(Reconstruction(
             fps=fps, width=o.width, height=o.height, intrinsics=k, intrinsics_source=intrinsics_source, hand=hand,
             track=track, measured=measured, keypoints_c0=keypoints, quaternions_wxyz=quaternions,
-            depth_used=lifted.depth_used, camera=motion, dexterous=dexterous, gripper=gripper,
+            lifted=lifted, camera=motion, dexterous=dexterous, gripper=gripper,
         ))
 
     @staticmethod

@@ -97,6 +97,13 @@ class PlanSpec(Contract):
     jobs: list[JobRef]
 
 
+class ExtractionQuality(Contract):
+    """What an extraction measured, copied from its trajectory's quality for the status document."""
+
+    detection_rate: float = Field(ge=0, le=1, description="Share of frames in which the hand was found.")
+    measured_fraction: float = Field(ge=0, le=1, description="Share of frames the hand model explained.")
+
+
 class JobState(Contract):
     """Live state of one job, written by its worker."""
 
@@ -111,6 +118,7 @@ class JobState(Contract):
     attempts: int = 0
     backend: str | None = None
     error: Problem | None = None
+    quality: ExtractionQuality | None = Field(None, description="Extractor jobs, once they succeed.")
 
 
 class Timings(Contract):

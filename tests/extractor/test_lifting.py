@@ -1,34 +1,30 @@
-"""Metric lifting: exact on exact inputs, scale from the hand-size prior, outliers, scale correction from a depth
-map."""
+"""Metric lifting by the articulated hand fit: exact on the model's own keypoints, robust to one bad landmark,
+within the joint limits, the size from the prior or from a depth map over the hand's area."""
 
 import cv2
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from services.extractor import hand_skeleton as skeleton
+from services.extractor.depth_fit import fit_depth, surface_depth
+from services.extractor.hand_fit import fit_hand
 from services.extractor.keypoints import HandTrack
-from services.extractor.lifting import (
-    DEPTH_KEYPOINTS, JOINT_DEPTH_M, PALM, PALM_MODEL_M, LiftConfig, camera_matrix, decode_depth_png, depth_scale,
-    lift, palm_model, palm_sizes,
-)
-from services.planner.backends.stub.hand_model import pose_hand
+from services.extractor.lifting import LiftConfig, camera_matrix, decode_depth_png, lift
 from shared.errors import InvalidInput
 from shared.geometry import palm_frame, project
 
 K = camera_matrix(640.0, 640.0, 421.0, 236.0)
 
 
-def perfect_track(frames: int = 12, model_palm: bool = True) -> tuple[HandTrack, np.ndarray]:
-    """A track as a perfect detector would give it: exact pixels and the exact 3D shape around its centre, of the
-    stub's hand turning and closing; with `model_palm`, its palm keypoints are the palm model's (the stub's hand
-    frame has the model's axes: x radial, y distal)."""
+def model_hand(frames: int = 10, left: bool = False, length: float = skeleton.HAND_LENGTH_M) -> np.ndarray:
+    """(T, 21, 3) keypoints of the model hand turning, moving away and closing, camera frame, meters."""
     t = np.linspace(0.0, 1.0, frames)
     rotation = Rotation.from_rotvec(t[:, None] * [0.3, 0.5, -0.4]) * Rotation.from_euler("x", 200, degrees=True)
     position = np.c_[-0.05 + 0.1 * t, 0.02 * t, 0.45 + 0.2 * t]
-    truth = pose_hand(position, rotation.as_quat(scalar_first=True), np.clip(2 * t - 0.5, 0, 1)).keypoints
-    if model_palm:
-        truth[:, PALM] = np.einsum("tij,pj->tpi", rotation.as_matrix(), PALM_MODEL_M) + position[:, None]
-    return track_of(truth), truth
+    angles = skeleton.REST + t[:, None] * (np.r_[0.1, 0.4, 0.3, 0.3, [0.05, 0.6, 0.5] * 4] - skeleton.REST)
+    local = skeleton.keypoints(angles, length, left)
+    return np.einsum("tij,tkj->tki", rotation.as_matrix(), local) + position[:, None]
 
 
 def track_of(truth: np.ndarray) -> HandTrack:
@@ -37,73 +33,97 @@ def track_of(truth: np.ndarray) -> HandTrack:
     return HandTrack(uv, world, np.ones(len(truth)), np.ones(len(truth), bool), 0.0)
 
 
-def test_exact_keypoints_of_the_model_palm_are_lifted_exactly() -> None:
-    track, truth = perfect_track()
-    lifted = lift(track, K)
-    np.testing.assert_allclose(lifted.keypoints, truth, atol=5e-4)
-    np.testing.assert_allclose(lifted.rotations, [palm_frame(k) for k in truth], atol=1e-3)
-    assert lifted.depth_scale == 1.0 and not lifted.depth_used and not lifted.outliers.any()
-    assert np.nanmax(lifted.reprojection_px) < 0.05
-
-
-def test_the_stubs_own_palm_shape_is_lifted_within_a_centimetre() -> None:
-    track, truth = perfect_track(model_palm=False)
-    lifted = lift(track, K)
-    assert np.linalg.norm(lifted.keypoints[:, 0] - truth[:, 0], axis=1).max() < 0.01
+@pytest.mark.parametrize("hand", ["right", "left"])
+def test_the_models_own_keypoints_are_lifted_exactly(hand: str) -> None:
+    truth = model_hand(left=hand == "left")
+    lifted = lift(track_of(truth), K, hand)
+    # Within 3 mm, not exactly: the weak pull toward the relaxed pose bends the closing fingers a little less.
+    np.testing.assert_allclose(lifted.keypoints, truth, atol=3e-3)
+    np.testing.assert_allclose(lifted.rotations, [palm_frame(k) for k in truth], atol=2e-2)
+    assert lifted.measured.all() and not lifted.depth_used
+    assert np.nanmax(lifted.fit.residual_px) < 0.5
 
 
 def test_the_hand_size_prior_sets_the_scale() -> None:
-    track, truth = perfect_track()
-    size = float(palm_sizes(truth[0]))
-    lifted = lift(track, K, config=LiftConfig(palm_size_m=1.1 * size))
-    np.testing.assert_allclose(lifted.keypoints, 1.1 * truth, atol=5e-4)
-    assert lifted.palm_size_m == pytest.approx(1.1 * size, rel=1e-3)
-    np.testing.assert_allclose(palm_model(1.1 * size), 1.1 * PALM_MODEL_M)
+    truth = model_hand(length=1.1 * skeleton.HAND_LENGTH_M)
+    lifted = lift(track_of(truth), K, "right", config=LiftConfig(hand_length_m=1.1 * skeleton.HAND_LENGTH_M))
+    np.testing.assert_allclose(lifted.keypoints, truth, atol=3e-3)
+    assert lifted.fit.hand_length_m == pytest.approx(1.1 * skeleton.HAND_LENGTH_M)
 
 
-def test_a_frame_whose_palm_is_not_rigid_is_an_outlier() -> None:
-    track, _ = perfect_track()
-    uv = track.uv.copy()
-    uv[4, 5] += (25.0, -20.0)
-    lifted = lift(HandTrack(uv, track.world, track.confidence, track.detected, 0.0), K)
-    assert lifted.outliers.tolist() == [i == 4 for i in range(12)]
+def test_one_misplaced_landmark_does_not_tilt_the_hand() -> None:
+    truth = model_hand()
+    track = track_of(truth)
+    track.uv[:, 0] += (0.0, -13.0)  # the wrist landmark 13 px toward the fingers (issue 10), every frame
+    lifted = lift(track, K, "right")
+    assert np.linalg.norm(lifted.keypoints[:, 9] - truth[:, 9], axis=1).max() < 0.015
+    turn = Rotation.from_matrix(lifted.rotations).inv() * Rotation.from_matrix([palm_frame(k) for k in truth])
+    # At full weight the wrist would tilt the palm by 13 degrees; the five-point palm of the first extractor read
+    # the whole shortening as a tilt (about 17 degrees).
+    assert np.degrees(turn.magnitude()).max() < 8.0
+
+
+def test_a_frame_no_hand_explains_is_not_measured() -> None:
+    truth = model_hand()
+    track = track_of(truth)
+    rng = np.random.default_rng(0)
+    track.uv[4] = track.uv[4].mean(axis=0) + rng.normal(0.0, 40.0, (21, 2))
+    lifted = lift(track, K, "right")
+    assert lifted.measured.tolist() == [i != 4 for i in range(10)]
+
+
+def test_fingers_bend_only_toward_the_palm_within_their_limits() -> None:
+    truth = model_hand()
+    track = track_of(truth)
+    rng = np.random.default_rng(1)
+    track.uv[:] += rng.normal(0.0, 3.0, track.uv.shape)
+    fit = fit_hand(track.uv, track.world, track.detected, K)
+    assert np.all(fit.angles >= skeleton.LOWER - 1e-9) and np.all(fit.angles <= skeleton.UPPER + 1e-9)
+    assert np.median(np.linalg.norm(fit.keypoints[:, 0] - truth[:, 0], axis=1)) < 0.02
 
 
 def test_undetected_frames_stay_nan() -> None:
-    track, _ = perfect_track()
+    truth = model_hand()
+    track = track_of(truth)
     detected = track.detected.copy()
     detected[[0, 5]] = False
     uv, world = track.uv.copy(), track.world.copy()
     uv[~detected], world[~detected] = np.nan, np.nan
-    lifted = lift(HandTrack(uv, world, track.confidence, detected, 0.0), K)
+    lifted = lift(HandTrack(uv, world, track.confidence, detected, 0.0), K, "right")
     assert np.isnan(lifted.keypoints[[0, 5]]).all() and np.isfinite(lifted.keypoints[detected]).all()
-    assert np.isnan(lifted.rotations[[0, 5]]).all() and not lifted.outliers[[0, 5]].any()
+    assert not lifted.measured[[0, 5]].any() and lifted.measured[detected].all()
 
 
-def surface_depth(truth: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """A depth map (m) that sees each keypoint's skin JOINT_DEPTH_M in front of its joint, 0 elsewhere."""
-    depth = np.zeros((480, 832))
-    for i in DEPTH_KEYPOINTS:
-        u, v = np.round(uv[i]).astype(int)
-        depth[v - 1: v + 2, u - 1: u + 2] = truth[i, 2] - JOINT_DEPTH_M[i]
+def rendered_depth(keypoints: np.ndarray, length: float, background_m: float | None = None) -> np.ndarray:
+    """The depth map (H, W), meters, of the model hand's skin surface, 0 (or a wall at `background_m`) elsewhere."""
+    depth = np.full((480, 832), background_m or 0.0)
+    uv = project(keypoints, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
+    (u0, v0), (u1, v1) = np.maximum(uv.min(axis=0) - 40, 0).astype(int), (uv.max(axis=0) + 40).astype(int)
+    v, u = np.mgrid[v0:min(v1, 480), u0:min(u1, 832)]
+    rays = np.stack([(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)], axis=1)
+    hand = surface_depth(rays, keypoints, skeleton.SKIN_DEPTH_M * length / skeleton.HAND_LENGTH_M)
+    depth[v.ravel()[np.isfinite(hand)], u.ravel()[np.isfinite(hand)]] = hand[np.isfinite(hand)]
     return depth
 
 
-def test_first_frame_depth_corrects_the_scale_of_the_whole_video() -> None:
-    track, truth = perfect_track()
-    wrong_prior = LiftConfig(palm_size_m=0.8 * float(palm_sizes(truth[0])))
-    lifted = lift(track, K, surface_depth(truth[0], track.uv[0]), wrong_prior)
-    assert lifted.depth_used and lifted.depth_scale == pytest.approx(1.25, rel=1e-3)
-    np.testing.assert_allclose(lifted.keypoints, truth, rtol=2e-3, atol=1e-9)
+@pytest.mark.parametrize("background_m", [None, 0.9])
+def test_first_frame_depth_over_the_hand_sets_the_scale_of_the_whole_video(background_m: float | None) -> None:
+    length = 1.2 * skeleton.HAND_LENGTH_M
+    truth = model_hand(length=length)
+    lifted = lift(track_of(truth), K, "right", rendered_depth(truth[0], length, background_m))
+    assert lifted.depth_used and lifted.depth is not None
+    assert lifted.depth.scale == pytest.approx(1.2, rel=5e-3) and lifted.depth.residual_m < 0.002
+    np.testing.assert_allclose(lifted.keypoints, truth, atol=3e-3)
+    assert lifted.fit.hand_length_m == pytest.approx(length, rel=5e-3)
 
 
-def test_depth_scale_needs_enough_depth_pixels() -> None:
-    track, truth = perfect_track()
-    depth = surface_depth(truth[0], track.uv[0])
-    keep = np.zeros_like(depth)
-    u, v = np.round(track.uv[0][0]).astype(int)
-    keep[v, u] = depth[v, u]
-    assert depth_scale(truth[0] * 0.5, track.uv[0], keep) == 1.0
+def test_depth_needs_enough_of_the_hands_pixels() -> None:
+    truth = model_hand()
+    depth = rendered_depth(truth[0], skeleton.HAND_LENGTH_M)
+    sparse = np.zeros_like(depth)
+    sparse[::40, ::40] = depth[::40, ::40]
+    assert fit_depth(truth[0], skeleton.HAND_LENGTH_M, sparse, K) is None
+    assert not lift(track_of(truth), K, "right", sparse).depth_used
 
 
 def test_depth_png_is_checked() -> None:
