@@ -102,3 +102,55 @@ def fingertip_direction_errors(doc: HandTrajectory, truth: HandTruth, retargeter
     angles = np.array(dex.joint_angles)[:, order]
     robot = np.stack([retargeter.directions_at(q) for q in angles])
     return np.degrees(np.arccos(np.clip(np.einsum("tfi,tfi->tf", human, robot), -1.0, 1.0)))
+
+
+def in_view(truth: HandTruth) -> np.ndarray:
+    """(T,) bool: all 21 true keypoints project inside the frame (the hand is fully in view)."""
+    k = truth.intrinsics
+    points = np.array([f.keypoints_cam for f in truth.frames])
+    u = points[..., 0] / points[..., 2] * k.fx + k.cx
+    v = points[..., 1] / points[..., 2] * k.fy + k.cy
+    return np.all((points[..., 2] > 0) & (u >= 0) & (u < truth.width) & (v >= 0) & (v < truth.height), axis=1)
+
+
+@dataclass(frozen=True)
+class Figures:
+    """Issue 10's figures over a set of videos: frame shares over the frames where the hand is fully in view,
+    errors pooled over every frame of every video, then the median."""
+
+    detected: float
+    measured: float
+    position_m: float
+    displacement_m: float
+    rotation_deg: float
+    depth_position_m: float | None
+    event_offsets: list[int | None]
+    extra_events: int
+    fingertip_deg: float
+    failed_videos: int
+    """Videos the extraction failed on (no hand found): their frames count as neither detected nor measured."""
+
+
+def figures(truths: list[HandTruth], docs: list[HandTrajectory], depth_docs: list[HandTrajectory] | None,
+            retargeter: InspireRetargeter, failed: list[HandTruth] | None = None) -> Figures:
+    """Figures of trajectories `docs` (true intrinsics) and `depth_docs` (with the first frame's depth) of the
+    videos whose truths are `truths`, and of the videos whose extraction failed (`failed`, their truths)."""
+    errors = [trajectory_errors(doc, truth) for doc, truth in zip(docs, truths)]
+    views = [in_view(truth) for truth in truths]
+    lost = [np.zeros(int(in_view(truth).sum()), bool) for truth in failed or []]
+    detected = np.concatenate([np.array([f.detected for f in d.frames])[v] for d, v in zip(docs, views)] + lost)
+    measured = np.concatenate([np.array([f.measured for f in d.frames])[v] for d, v in zip(docs, views)] + lost)
+    depth = None
+    if depth_docs is not None:
+        depth = float(np.median(np.concatenate([trajectory_errors(d, t).position_m
+                                                for d, t in zip(depth_docs, truths)])))
+    tips = np.concatenate([fingertip_direction_errors(d, t, retargeter) for d, t in zip(docs, truths)])
+    return Figures(
+        detected=float(detected.mean()), measured=float(measured.mean()),
+        position_m=float(np.median(np.concatenate([e.position_m for e in errors]))),
+        displacement_m=float(np.median(np.concatenate([e.displacement_m for e in errors]))),
+        rotation_deg=float(np.median(np.concatenate([e.rotation_deg for e in errors]))),
+        depth_position_m=depth, event_offsets=[o for e in errors for o in e.event_frames],
+        extra_events=sum(e.extra_events for e in errors), fingertip_deg=float(np.median(tips)),
+        failed_videos=len(failed or []),
+    )

@@ -53,7 +53,7 @@ not decide (a finger pointing at the camera), far below what any landmark's resi
 MEASURED_MAX_RESIDUAL = 0.06
 """A frame whose RMS reprojection residual is above this many hand lengths in the image (5-8 px on the planner's
 frames) is not explained by one hand and is left to temporal completion."""
-WARM_START_RESIDUAL = 0.015
+WARM_START_RESIDUAL = 0.03
 """Frames fitted worse than this (hand lengths in the image) are solved again from other starting points."""
 MAX_EVALUATIONS = 25
 """Residual evaluations per solve: the fit has converged to well under a pixel by then on the stub's videos."""

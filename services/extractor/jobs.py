@@ -8,6 +8,7 @@ view. The hand side is `spec.options.hand`.
 
 from services.extractor.pipeline import Extractor
 from shared.jobs import JobContext, run_job
+from shared.schemas.plan import ExtractionQuality
 
 VIDEO, DEPTH, TRAJECTORY = "video.mp4", "depth.png", "trajectory.json"
 
@@ -39,4 +40,8 @@ def _extract(ctx: JobContext) -> None:
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     doc = extractor().extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
     store.put(spec.id, TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
+    assert doc.quality is not None
+    # The job's state carries the quality into the status document once the job succeeds.
+    ctx.state = ctx.state.model_copy(update={"quality": ExtractionQuality(
+        detection_rate=doc.quality.detection_rate, measured_fraction=doc.quality.measured_fraction)})
     ctx.progress(1.0)

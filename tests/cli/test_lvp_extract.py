@@ -1,5 +1,6 @@
 """`lvp extract` as a user runs it: a real process on a stub plan's H.264 video, with and without intrinsics and
-depth; a video without a hand and a file that is no video end with their exit status and a clear message."""
+depth; issue 10's hard videos (a blank background, a hand labelled as the other side, a hand that leaves the frame)
+succeed; a video without a hand and a file that is no video end with their exit status and a clear message."""
 
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import pytest
 
 from shared.schemas.trajectory import HandTrajectory
 from shared.video import encode_mp4
+from tests.extractor.hard_videos import INTRINSICS, HardVideo, hard_videos
 from tests.extractor.stub_stages import make_stages
 
 
@@ -44,6 +46,19 @@ def test_default_intrinsics_to_standard_output(stage_files: tuple[Path, Path, st
     assert result.returncode == 0, result.stderr
     doc = HandTrajectory.model_validate_json(result.stdout)
     assert doc.intrinsics_source == "default" and not doc.depth_used
+
+
+@pytest.mark.parametrize("video", hard_videos(), ids=lambda v: v.name)
+def test_a_hard_video_is_extracted(video: HardVideo, tmp_path: Path) -> None:
+    path, out = tmp_path / "video.mp4", tmp_path / "trajectory.json"
+    path.write_bytes(video.video)
+    k = ",".join(str(INTRINSICS[name]) for name in ("fx", "fy", "cx", "cy"))
+    result = lvp_extract(str(path), "--intrinsics", k, "--hand", "right", "-o", str(out))
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    doc = HandTrajectory.model_validate_json(out.read_text())
+    assert doc.quality is not None and doc.quality.measured_fraction >= 0.9 * (1 - len(video.away) / doc.frame_count)
+    assert not any(f.measured for f in doc.frames if f.index in video.away)
+    assert "measured" in result.stderr
 
 
 def test_a_video_without_a_hand_exits_1(tmp_path: Path) -> None:

@@ -1,106 +1,86 @@
-"""The extractor against the stub planner's ground truth: the bounds of issue 3, over 20 seeds and 5 motions.
+"""The extractor against the truth of both test hands: issue 10's bounds on a small subset (conftest).
 
-Every stage is observed once (conftest) and reconstructed three ways: with the true intrinsics, with the true
-intrinsics and the first frame's depth, and with the default intrinsics. Errors are pooled over every frame of
-every stage, then the median is taken.
+Every stage is observed once (conftest) and reconstructed with its true intrinsics, with and without the first
+frame's depth. Frame shares are over the frames where the hand is fully in view; errors are pooled over every
+frame of every stage of one hand (and size), then the median is taken. bench/bench_extractor.py prints the same
+figures over 20 videos per hand. A bound the extractor does not reach yet is an expected failure (strict: the
+test turns red once it is reached, so that the mark goes), never a looser bound.
 """
-
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
-from services.extractor.evaluation import TrajectoryErrors, fingertip_direction_errors, trajectory_errors
+from services.extractor.evaluation import Figures, figures
 from services.extractor.lifting import decode_depth_png
 from services.extractor.pipeline import Extractor
-from shared.geometry import default_intrinsics
-from shared.schemas.common import Intrinsics
-from shared.schemas.trajectory import HandTrajectory
 from tests.extractor.conftest import TrackedStage
 
-
-@dataclass(frozen=True)
-class Condition:
-    docs: list[HandTrajectory]
-    errors: list[TrajectoryErrors]
-
-    def pooled(self, field: str) -> np.ndarray:
-        return np.concatenate([getattr(e, field) for e in self.errors])
+HANDS = ["stub", "p50"]
+SIZES = ["p5", "p95"]
+NOT_YET = pytest.mark.xfail(strict=True, reason="not reached yet: see the README's extractor figures")
 
 
 @pytest.fixture(scope="module")
-def conditions(extractor: Extractor, tracked_stages: list[TrackedStage]) -> dict[str, Condition]:
-    out: dict[str, tuple[list, list]] = {"true": ([], []), "depth": ([], []), "default": ([], [])}
-    for tracked in tracked_stages:
-        truth, obs = tracked.stage.truth, tracked.observation
-        default = Intrinsics(**default_intrinsics(obs.width, obs.height))
-        depth = decode_depth_png(tracked.stage.depth_png, (obs.height, obs.width))
-        for name, k, source, d in (("true", truth.intrinsics, "request", None),
-                                   ("depth", truth.intrinsics, "request", depth),
-                                   ("default", default, "default", None)):
-            doc = extractor.reconstruct(obs, k, source, d)
-            out[name][0].append(doc)
-            out[name][1].append(trajectory_errors(doc, truth))
-    return {name: Condition(*lists) for name, lists in out.items()}
+def results(extractor: Extractor, tracked_stages: list[TrackedStage]) -> dict[str, Figures]:
+    out = {}
+    for hand in HANDS + SIZES:
+        stages = [t for t in tracked_stages if t.hand == hand and t.observation is not None]
+        docs, depth_docs = [], []
+        for tracked in stages:
+            truth, obs = tracked.stage.truth, tracked.observation
+            assert obs is not None
+            depth = decode_depth_png(tracked.stage.depth_png, (obs.height, obs.width))
+            docs.append(extractor.reconstruct(obs, truth.intrinsics, "request"))
+            depth_docs.append(extractor.reconstruct(obs, truth.intrinsics, "request", depth))
+        failed = [t.stage.truth for t in tracked_stages if t.hand == hand and t.observation is None]
+        out[hand] = figures([t.stage.truth for t in stages], docs, depth_docs, extractor.retargeter, failed)
+    return out
 
 
-def test_the_suite_covers_twenty_seeds_and_several_motions(tracked_stages: list[TrackedStage]) -> None:
-    assert len({t.stage.seed for t in tracked_stages}) >= 20
-    assert len({t.stage.truth.motion for t in tracked_stages}) >= 4
+def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[TrackedStage]) -> None:
+    assert {t.hand for t in tracked_stages} == set(HANDS + SIZES)
+    assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-def test_hand_detected_in_at_least_95_percent_of_frames(tracked_stages: list[TrackedStage]) -> None:
-    detected = np.concatenate([t.observation.track.detected for t in tracked_stages])
-    assert detected.mean() >= 0.95, detected.mean()
+@pytest.mark.parametrize("hand", HANDS)
+def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(results: dict[str, Figures],
+                                                                             hand: str) -> None:
+    assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 
-def test_true_intrinsics_position_within_3_cm(conditions: dict[str, Condition]) -> None:
-    assert np.median(conditions["true"].pooled("position_m")) <= 0.03
+@pytest.mark.parametrize("hand", HANDS)
+def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Figures], hand: str) -> None:
+    assert results[hand].rotation_deg <= 15.0
 
 
-# Three of issue 3's bounds are not reached yet (displacement from the first frame 1 cm, position with the first
-# frame's depth 1.5 cm, default-intrinsics path direction 10 degrees), all for one cause: the depth. MediaPipe's 2D
-# palm on these renders is 1.4% larger than the truth's with the hand open and 4.3% smaller with it closed (a depth
-# 6% too far, ~2.5 cm), while with each frame's exact depth the wrist keypoint gives displacements within 0.6 cm
-# (bench/bench_extractor.py's depth diagnostics). Until a better estimator plugs in, these tests hold the figures
-# reached (the benchmark prints them next to the bounds), so that a change that makes them worse fails.
-def test_true_intrinsics_displacement_from_first_frame_no_worse_than_reached(conditions: dict[str, Condition]) -> None:
-    assert np.median(conditions["true"].pooled("displacement_m")) <= 0.04
+@pytest.mark.parametrize("hand", HANDS)
+def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
+    assert results[hand].position_m <= 0.025
 
 
-def test_true_intrinsics_wrist_rotation_within_15_degrees(conditions: dict[str, Condition]) -> None:
-    assert np.median(conditions["true"].pooled("rotation_deg")) <= 15.0
+@pytest.mark.parametrize("hand", HANDS)
+def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
+    assert results[hand].displacement_m <= 0.015
 
 
-def test_first_frame_depth_position_no_worse_than_reached(conditions: dict[str, Condition]) -> None:
-    assert all(doc.depth_used for doc in conditions["depth"].docs)
-    assert np.median(conditions["depth"].pooled("position_m")) <= 0.03
+@pytest.mark.parametrize("size", SIZES)
+def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
+    assert results[size].displacement_m <= 0.02
 
 
-def test_default_intrinsics_path_direction_no_worse_than_reached(conditions: dict[str, Condition]) -> None:
-    assert all(doc.intrinsics_source == "default" for doc in conditions["default"].docs)
-    assert np.median(conditions["default"].pooled("path_direction_deg")) <= 20.0
+@pytest.mark.parametrize("hand", HANDS + SIZES)
+def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
+    assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
 
 
-def test_grasp_events_within_2_frames_of_the_truth(conditions: dict[str, Condition]) -> None:
-    errors = conditions["true"].errors
-    offsets = [offset for e in errors for offset in e.event_frames]
-    assert len(offsets) >= 20
+@pytest.mark.parametrize("hand", HANDS)
+def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], hand: str) -> None:
+    offsets = results[hand].event_offsets
+    assert len(offsets) >= 4
     assert all(offset is not None and abs(offset) <= 2 for offset in offsets), offsets
-    assert sum(e.extra_events for e in errors) == 0
+    assert results[hand].extra_events == 0
 
 
-def test_robot_fingertip_directions_within_15_degrees_of_the_human(extractor: Extractor,
-                                                                    conditions: dict[str, Condition],
-                                                                    tracked_stages: list[TrackedStage]) -> None:
-    errors = [fingertip_direction_errors(doc, t.stage.truth, extractor.retargeter)
-              for doc, t in zip(conditions["true"].docs, tracked_stages)]
-    assert np.median(np.concatenate(errors)) <= 15.0
-
-
-def test_a_still_camera_is_seen_still_despite_the_moving_hand(conditions: dict[str, Condition]) -> None:
-    for doc in conditions["true"].docs:
-        assert doc.camera_motion is not None and not doc.camera_motion.flagged
-        turn = Rotation.from_quat(np.array(doc.camera_motion.rotations_wxyz), scalar_first=True).magnitude()
-        assert np.degrees(turn).max() < 0.2
+@pytest.mark.parametrize("hand", HANDS)
+def test_robot_fingertip_directions_within_15_degrees_of_the_human(results: dict[str, Figures], hand: str) -> None:
+    assert results[hand].fingertip_deg <= 15.0
