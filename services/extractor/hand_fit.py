@@ -68,7 +68,8 @@ class HandFit:
     keypoints: np.ndarray
     """(T, 21, 3) camera frame, meters; NaN where the hand was not tracked."""
     rotations: np.ndarray
-    """(T, 3, 3) palm frame (shared.geometry.palm_frame) in the camera frame; NaN where not tracked."""
+    """(T, 3, 3) palm frame (shared.geometry.palm_frame) in the camera frame, midway between the fitted hand's
+    and MediaPipe's 3D landmarks' (_midway); NaN where not tracked."""
     angles: np.ndarray
     """(T, ANGLES) joint angles, radians; NaN where not tracked."""
     residual: np.ndarray
@@ -186,7 +187,8 @@ def fit_hand(uv: np.ndarray, world: np.ndarray, detected: np.ndarray, k: np.ndar
     for i, (x, _) in solutions.items():
         points = frames[i].points(x[None])[0]
         out_points[i] = points
-        out_rotations[i] = Rotation.from_rotvec(x[:3]).as_matrix() @ palm
+        out_rotations[i] = _midway(Rotation.from_rotvec(x[:3]).as_matrix() @ palm,
+                                   _mediapipe_turn(uv[i], world[i], k) @ palm_frame(world[i]))
         out_angles[i] = x[POSE:]
         out_rms[i] = frames[i].rms_px(x)
         out_relative[i] = frames[i].relative(x)
@@ -227,6 +229,14 @@ def _rigid_start(rest: np.ndarray, uv: np.ndarray, k: np.ndarray) -> np.ndarray:
     (the global optimum of its reprojection error)."""
     _, rvec, tvec = cv2.solvePnP(rest, np.ascontiguousarray(uv), k, None, flags=cv2.SOLVEPNP_SQPNP)
     return np.r_[rvec.ravel(), tvec.ravel(), skeleton.REST]
+
+
+def _midway(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) halfway between rotations a and b. The fitted palm's rotation suffers from the 2D
+    keypoints' noise and biases, MediaPipe's from its squashed 3D palm; on the stub planner's videos their errors
+    were largely independent (the first extractor's palm fit and MediaPipe: per frame, median 15.6 and 17.6
+    degrees, halfway between them 11.6), so neither is preferred."""
+    return Rotation.from_matrix(np.stack([a, b])).mean().as_matrix()
 
 
 def _mediapipe_turn(uv: np.ndarray, world: np.ndarray, k: np.ndarray) -> np.ndarray:
