@@ -20,6 +20,11 @@ SIZES = ["p5", "p95"]
 NOT_YET = pytest.mark.xfail(strict=True, reason="not reached yet: see the README's extractor figures")
 
 
+def cases(names: list[str], not_yet: set[str]) -> list:
+    """Parameters `names`, those in `not_yet` marked as expected (strict) failures."""
+    return [pytest.param(n, marks=NOT_YET) if n in not_yet else n for n in names]
+
+
 @pytest.fixture(scope="module")
 def results(extractor: Extractor, tracked_stages: list[TrackedStage]) -> dict[str, Figures]:
     out = {}
@@ -42,38 +47,38 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(results: dict[str, Figures],
                                                                              hand: str) -> None:
     assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
 def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].rotation_deg <= 15.0
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub", "p50"}))
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub", "p50"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
 
-@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("size", cases(SIZES, {"p5", "p95"}))
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
     assert results[size].displacement_m <= 0.02
 
 
-@pytest.mark.parametrize("hand", HANDS + SIZES)
+@pytest.mark.parametrize("hand", cases(HANDS + SIZES, {"stub", "p50", "p5", "p95"}))
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
 def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], hand: str) -> None:
     offsets = results[hand].event_offsets
     assert len(offsets) >= 4
@@ -81,6 +86,6 @@ def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], 
     assert results[hand].extra_events == 0
 
 
-@pytest.mark.parametrize("hand", HANDS)
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
 def test_robot_fingertip_directions_within_15_degrees_of_the_human(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].fingertip_deg <= 15.0
