@@ -41,12 +41,20 @@ class TrajectoryFrame(Contract):
     t: Finite = Field(ge=0, description="Seconds from the first frame.")
     detected: bool = Field(description="The hand was found in this frame.")
     interpolated: bool = Field(description="Pose filled in by temporal completion, not measured.")
-    measured: bool = Field(description="The hand model explained this frame's keypoints and the fit used them "
-                           "(the complement of `interpolated`).")
+    measured: bool = Field(False, description="The hand model explained this frame's keypoints and the fit used "
+                           "them (the complement of `interpolated`; when absent, as in documents of earlier "
+                           "extractors, taken as that complement).")
     confidence: Finite = Field(ge=0, le=1)
     keypoints_uv: Keypoints2 | None = Field(None, description="21 keypoints in pixels of the planner frame.")
     keypoints_cam0: Keypoints3 | None = Field(None, description="21 keypoints in C0, meters.")
     wrist: WristPose
+
+    @model_validator(mode="before")
+    @classmethod
+    def _measured_from_interpolated(cls, data: object) -> object:
+        if isinstance(data, dict) and "measured" not in data and "interpolated" in data:
+            return {**data, "measured": not data["interpolated"]}
+        return data
 
 
 class GraspEvent(Contract):
