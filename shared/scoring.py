@@ -3,7 +3,7 @@
     score = sum(w_c * c for the components c that exist) / sum(w_c for the same components)
 
 Components, each in [0, 1] (higher is better), and their weights:
-- measured_fraction (0.30): frames whose hand was measured, neither missed nor filled in by interpolation;
+- measured_fraction (0.30): frames whose hand was measured (explained by the extractor's hand model);
 - camera_stillness (0.10): 1 - camera-motion score / the extractor's threshold, clipped (the paper filtered its
   training data on camera motion, since camera motion breaks deployment);
 - ik_reached_fraction (0.30): waypoints the robot's IK reached (only when the plan has a robot);
@@ -27,10 +27,8 @@ the extractor (seeds 0-3), a jittery track several times that."""
 
 
 def measured_fraction(trajectory: HandTrajectory) -> float:
-    """Fraction of frames whose hand was measured: detected and not interpolated. The one place to switch to the
-    extractor's own `measured_fraction` once its trajectory carries it."""
-    measured = sum(1 for frame in trajectory.frames if frame.detected and not frame.interpolated)
-    return measured / trajectory.frame_count
+    """Fraction of frames whose hand the extractor's hand model explained (`measured`)."""
+    return sum(1 for frame in trajectory.frames if frame.measured) / trajectory.frame_count
 
 
 def joint_limit_margin(commands: RobotCommands) -> float:

@@ -12,6 +12,7 @@ is found does not fail the plan: its `problem.json` says why, and it scores 0.
 from services.extractor.pipeline import Extractor
 from shared.errors import StageFailed
 from shared.jobs import JobContext, problem_for, run_job
+from shared.schemas.plan import ExtractionQuality
 from shared.stages import PROBLEM, candidate_folder
 
 VIDEO, DEPTH, TRAJECTORY = "video.mp4", "depth.png", "trajectory.json"
@@ -44,6 +45,10 @@ def _extract(ctx: JobContext) -> None:
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     doc = extractor().extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
     ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
+    assert doc.quality is not None
+    # The job's state carries the quality into the status document once the job succeeds.
+    ctx.state = ctx.state.model_copy(update={"quality": ExtractionQuality(
+        detection_rate=doc.quality.detection_rate, measured_fraction=doc.quality.measured_fraction)})
     ctx.progress(1.0)
 
 

@@ -118,6 +118,13 @@ class PlanSpec(Contract):
     jobs: list[JobRef]
 
 
+class ExtractionQuality(Contract):
+    """What an extraction measured, copied from its trajectory's quality for the status document."""
+
+    detection_rate: float = Field(ge=0, le=1, description="Share of frames in which the hand was found.")
+    measured_fraction: float = Field(ge=0, le=1, description="Share of frames the hand model explained.")
+
+
 class JobState(Contract):
     """Live state of one job, written by its worker."""
 
@@ -134,6 +141,7 @@ class JobState(Contract):
     error: Problem | None = None
     candidates: list[CandidateScore] | None = Field(
         None, description="A select job's result: the scores of its stage's candidates, the chosen one marked.")
+    quality: ExtractionQuality | None = Field(None, description="Extractor jobs, once they succeed.")
 
 
 class CandidateView(Contract):
