@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup serve demo test bench openapi compose-test clean
+.PHONY: setup serve demo test lint bench openapi compose-test clean
 
 $(STAMP): requirements/*.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,8 +24,13 @@ serve: $(STAMP)
 demo: $(STAMP)
 	LVP_ALLOW_ANONYMOUS=true $(VENV)/bin/lvp demo --out out
 
-test: $(STAMP)
+test: lint $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy shared services
 
 bench: $(STAMP)
 	for script in bench/*.py; do $(PY) $$script || exit 1; done

@@ -23,7 +23,7 @@ from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cli.stack import Stack, free_port  # noqa: E402
+from cli.stack import Stack, free_port
 
 KEY = "bench-key"
 THREADS = 4
@@ -42,14 +42,21 @@ def jpeg_640x480() -> bytes:
 
 def multipart(image: bytes, instruction: str) -> tuple[bytes, str]:
     boundary = uuid.uuid4().hex
-    body = (f"--{boundary}\r\nContent-Disposition: form-data; name=\"instruction\"\r\n\r\n{instruction}\r\n"
-            f"--{boundary}\r\nContent-Disposition: form-data; name=\"image\"; filename=\"a.jpg\"\r\n"
-            f"Content-Type: image/jpeg\r\n\r\n").encode() + image + f"\r\n--{boundary}--\r\n".encode()
+    body = (
+        (
+            f'--{boundary}\r\nContent-Disposition: form-data; name="instruction"\r\n\r\n{instruction}\r\n'
+            f'--{boundary}\r\nContent-Disposition: form-data; name="image"; filename="a.jpg"\r\n'
+            f"Content-Type: image/jpeg\r\n\r\n"
+        ).encode()
+        + image
+        + f"\r\n--{boundary}--\r\n".encode()
+    )
     return body, f"multipart/form-data; boundary={boundary}"
 
 
-def rate(port: int, method: str, path: str, body: bytes = b"", content_type: str = "",
-         duration_s: float = DURATION_S) -> float:
+def rate(
+    port: int, method: str, path: str, body: bytes = b"", content_type: str = "", duration_s: float = DURATION_S
+) -> float:
     """Requests per second over `duration_s` with THREADS keep-alive connections; every answer must be 2xx."""
     counts = [0] * THREADS
     deadline = time.monotonic() + duration_s
@@ -80,8 +87,11 @@ def post_to_start_ms(stack: Stack, image: bytes, samples: int = 10) -> list[floa
     client = httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=30)
     delays = []
     for _ in range(samples):
-        plan = client.post("/v1/plans", files={"image": ("a.jpg", image, "image/jpeg")},
-                           data={"instruction": "pick up the cup", "robot": "none"}).json()
+        plan = client.post(
+            "/v1/plans",
+            files={"image": ("a.jpg", image, "image/jpeg")},
+            data={"instruction": "pick up the cup", "robot": "none"},
+        ).json()
         while (state := client.get(f"/v1/plans/{plan['id']}").json())["stages"][0]["started_at"] is None:
             time.sleep(0.005)
         started = np.datetime64(state["stages"][0]["started_at"].replace("Z", ""))
@@ -104,18 +114,26 @@ def main() -> None:
             post_rate = rate(stack.port, "POST", "/v1/plans", body, content_type)
             import httpx
 
-            plan_id = httpx.get(f"{stack.url}/v1/plans?limit=1", headers={"Authorization": f"Bearer {KEY}"}) \
-                .json()["items"][0]["id"]
+            plan_id = httpx.get(f"{stack.url}/v1/plans?limit=1", headers={"Authorization": f"Bearer {KEY}"}).json()[
+                "items"
+            ][0]["id"]
             window = DURATION_S / ROUNDS
-            rates = [(rate(stack.port, "GET", "/healthz", duration_s=window),
-                      rate(stack.port, "GET", f"/v1/plans/{plan_id}", duration_s=window)) for _ in range(ROUNDS)]
+            rates = [
+                (
+                    rate(stack.port, "GET", "/healthz", duration_s=window),
+                    rate(stack.port, "GET", f"/v1/plans/{plan_id}", duration_s=window),
+                )
+                for _ in range(ROUNDS)
+            ]
             bare, status = (statistics.mean(column) for column in zip(*rates))
     print(f"GET /v1/plans/{{id}}: {status:8.0f} req/s")
     print(f"GET /healthz (bare): {bare:8.0f} req/s")
     print(f"status / bare ratio: {status / bare:8.2f}   (target >= 0.5)")
     print(f"POST /v1/plans (640x480 JPEG): {post_rate:8.1f} req/s")
-    print(f"POST -> first planner job started: median {statistics.median(delays):.1f} ms, "
-          f"max {max(delays):.1f} ms over {len(delays)} plans   (target < 50 ms)")
+    print(
+        f"POST -> first planner job started: median {statistics.median(delays):.1f} ms, "
+        f"max {max(delays):.1f} ms over {len(delays)} plans   (target < 50 ms)"
+    )
 
 
 if __name__ == "__main__":

@@ -26,16 +26,15 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
 
-from services.extractor.evaluation import Figures, figures  # noqa: E402
-from services.extractor.lifting import decode_depth_png  # noqa: E402
-from services.extractor.pipeline import Extractor  # noqa: E402
-from shared.errors import StageFailed  # noqa: E402
-from shared.video import decode_frames  # noqa: E402
-from tests.extractor.stub_stages import StubStage, make_stages  # noqa: E402
-from tests.mesh_hand.stages import make_mesh_stages  # noqa: E402
+from services.extractor.evaluation import Figures, figures
+from services.extractor.lifting import decode_depth_png
+from services.extractor.pipeline import Extractor
+from shared.errors import StageFailed
+from shared.video import decode_frames
+from tests.extractor.stub_stages import StubStage, make_stages
+from tests.mesh_hand.stages import make_mesh_stages
 
 SPEED_RUNS = 3
 
@@ -88,8 +87,10 @@ def speed(extractor: Extractor, stage: StubStage, name: str) -> None:
         elapsed = time.perf_counter() - started
         if elapsed < best:
             best, mediapipe_ms = elapsed, 1000 * obs.track.landmarker_s / doc.frame_count
-    print(f"extractor speed, one core, one {doc.frame_count}-frame {doc.width}x{doc.height} {name} stage (best of "
-          f"{SPEED_RUNS}):")
+    print(
+        f"extractor speed, one core, one {doc.frame_count}-frame {doc.width}x{doc.height} {name} stage (best of "
+        f"{SPEED_RUNS}):"
+    )
     row("whole extraction", doc.frame_count / best, "frames/s", ">= 30")
     row("whole extraction per frame", 1000 * best / doc.frame_count, "ms")
     row("of which MediaPipe per frame", mediapipe_ms, "ms")
@@ -105,13 +106,22 @@ def main(seeds: int, size_seeds: int) -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     extractor = Extractor()
     print(f"extractor accuracy: {seeds} videos per hand (50th percentile), {size_seeds} per other size")
-    report("stub hand (developed on)", measure(extractor, videos(lambda s, r: make_stages(s, r), seeds)),
-           "<= 1.5", True)
-    report("mesh hand, 50th percentile (never tuned on)",
-           measure(extractor, videos(lambda s, r: make_mesh_stages(s, "p50", r), seeds)), "<= 1.5", True)
+    report(
+        "stub hand (developed on)", measure(extractor, videos(lambda s, r: make_stages(s, r), seeds)), "<= 1.5", True
+    )
+    report(
+        "mesh hand, 50th percentile (never tuned on)",
+        measure(extractor, videos(lambda s, r: make_mesh_stages(s, "p50", r), seeds)),
+        "<= 1.5",
+        True,
+    )
     for size in ("p5", "p95"):
-        report(f"mesh hand, {size[1:]}th percentile",
-               measure(extractor, videos(lambda s, r: make_mesh_stages(s, size, r), size_seeds)), "<= 2", False)
+        report(
+            f"mesh hand, {size[1:]}th percentile",
+            measure(extractor, videos(lambda s, r, size=size: make_mesh_stages(s, size, r), size_seeds)),
+            "<= 2",
+            False,
+        )
     speed(extractor, make_stages(0, with_release=False)[0], "stub")
     speed(extractor, make_mesh_stages(0, "p50")[0], "mesh hand")
     extractor.close()

@@ -88,8 +88,10 @@ def bench_pink(robot: RobotModel, poses: list[pin.SE3]) -> tuple[float, float, f
             configuration = pink.Configuration(model, data, seed)
             for _ in range(PINK_MAX_STEPS):
                 error = configuration.get_transform_frame_to_world(ee).actInv(pose)
-                if (np.linalg.norm(error.translation) <= tolerance.position_tolerance
-                        and np.linalg.norm(pin.log3(error.rotation)) <= tolerance.rotation_tolerance):
+                if (
+                    np.linalg.norm(error.translation) <= tolerance.position_tolerance
+                    and np.linalg.norm(pin.log3(error.rotation)) <= tolerance.rotation_tolerance
+                ):
                     ok = True
                     break
                 velocity = pink.solve_ik(configuration, tasks, 1.0, solver="daqp", safety_break=False)
@@ -103,7 +105,9 @@ def bench_pink(robot: RobotModel, poses: list[pin.SE3]) -> tuple[float, float, f
 
 def smooth_path(robot: RobotModel, rng: np.random.Generator, frames: int = 49) -> np.ndarray:
     """A smooth joint path at 16 fps in the middle of the limits, about 0.5 rad/s per joint."""
-    centre = rng.uniform(robot.lower + 0.3 * (robot.upper - robot.lower), robot.upper - 0.3 * (robot.upper - robot.lower))
+    centre = rng.uniform(
+        robot.lower + 0.3 * (robot.upper - robot.lower), robot.upper - 0.3 * (robot.upper - robot.lower)
+    )
     t = np.arange(frames) / 16.0
     phase = rng.uniform(0, 2 * np.pi, robot.nq)
     return np.clip(centre + 0.3 * np.sin(1.6 * t[:, None] + phase), robot.lower, robot.upper)
@@ -136,22 +140,30 @@ def main(argv: list[str] | None = None) -> int:
     panda, g1 = load_robot("franka_panda"), load_robot("g1_inspire")
     print(f"one core (cpu {sorted(os.sched_getaffinity(0))}), pinocchio {pin.__version__}, CPU time per solve")
     poses = random_poses(panda, args.poses, seed=0)
-    print(f"(a) Panda {args.poses} random reachable poses, 1 mm / 0.01 rad, mid-range seed + up to "
-          f"{FIRST_RESTARTS} restarts")
+    print(
+        f"(a) Panda {args.poses} random reachable poses, 1 mm / 0.01 rad, mid-range seed + up to "
+        f"{FIRST_RESTARTS} restarts"
+    )
     wall = _wall()
     rate, median, mean = bench_dls(panda, poses)
-    print(f"    DLS (executor)   success {rate:7.2%}  median {median:6.3f} ms  mean {mean:6.3f} ms"
-          f"   target >= 99.50%: {'ok' if rate >= 0.995 else 'MISSED'}   {wall()}")
+    print(
+        f"    DLS (executor)   success {rate:7.2%}  median {median:6.3f} ms  mean {mean:6.3f} ms"
+        f"   target >= 99.50%: {'ok' if rate >= 0.995 else 'MISSED'}   {wall()}"
+    )
     wall = _wall()
     rate, median, mean = bench_pink(panda, poses)
-    print(f"    pink + daqp      success {rate:7.2%}  median {median:6.3f} ms  mean {mean:6.3f} ms"
-          f"   (<= {PINK_MAX_STEPS} QP steps per seed, up to {PINK_RESTARTS} restarts)   {wall()}")
+    print(
+        f"    pink + daqp      success {rate:7.2%}  median {median:6.3f} ms  mean {mean:6.3f} ms"
+        f"   (<= {PINK_MAX_STEPS} QP steps per seed, up to {PINK_RESTARTS} restarts)   {wall()}"
+    )
     for label, robot in (("(b) Panda", panda), ("(c) G1   ", g1)):
         wall = _wall()
         median, worst, first, reached = bench_trajectory(robot, args.trajectories)
-        print(f"{label} 49-waypoint warm-started trajectory ({args.trajectories} runs): total median "
-              f"{median:5.2f} ms, worst {worst:5.2f} ms (first waypoint {first:4.2f} ms), reached {reached:.1%}"
-              f"   target < 10 ms: {'ok' if median < 10 else 'MISSED'}   {wall()}")
+        print(
+            f"{label} 49-waypoint warm-started trajectory ({args.trajectories} runs): total median "
+            f"{median:5.2f} ms, worst {worst:5.2f} ms (first waypoint {first:4.2f} ms), reached {reached:.1%}"
+            f"   target < 10 ms: {'ok' if median < 10 else 'MISSED'}   {wall()}"
+        )
     return 0
 
 

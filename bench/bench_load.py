@@ -28,9 +28,9 @@ import httpx
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cli.stack import EmbeddedRedis, free_port  # noqa: E402
-from services.gateway.protocol import LINGER_S  # noqa: E402
-from tests.images import scene  # noqa: E402
+from cli.stack import EmbeddedRedis, free_port
+from services.gateway.protocol import LINGER_S
+from tests.images import scene
 
 KEY = "bench-key"
 LOAD_S = 8.0
@@ -46,8 +46,9 @@ async def _client(port: int, request: bytes, deadline: float, latencies: list[fl
         started = time.perf_counter()
         writer.write(request)
         head = await reader.readuntil(b"\r\n\r\n")
-        length = next(int(line.split(b":")[1]) for line in head.split(b"\r\n")
-                      if line.lower().startswith(b"content-length:"))
+        length = next(
+            int(line.split(b":")[1]) for line in head.split(b"\r\n") if line.lower().startswith(b"content-length:")
+        )
         await reader.readexactly(length)
         latencies.append(time.perf_counter() - started)
         codes.append(int(head.split(b" ", 2)[1]))
@@ -94,8 +95,12 @@ def peak_rss_during_upload(port: int, pid: int, media: str, first: bytes) -> tup
     sampler = threading.Thread(target=sample)
     sampler.start()
     with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
-        sock.sendall((f"POST /v1/plans HTTP/1.1\r\nHost: bench\r\nAuthorization: Bearer {KEY}\r\n"
-                      f"Content-Type: {media}\r\nTransfer-Encoding: chunked\r\n\r\n").encode())
+        sock.sendall(
+            (
+                f"POST /v1/plans HTTP/1.1\r\nHost: bench\r\nAuthorization: Bearer {KEY}\r\n"
+                f"Content-Type: {media}\r\nTransfer-Encoding: chunked\r\n\r\n"
+            ).encode()
+        )
         sent, part = 0, first
         try:
             while sent < UPLOAD_BYTES:
@@ -135,8 +140,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         redis = None if os.environ.get("LVP_REDIS_URL") else EmbeddedRedis(Path(tmp) / "redis")
         port = free_port()
-        env = {**os.environ, "LVP_API_KEYS": KEY, "LVP_STORE": f"{tmp}/store", "LVP_PORT": str(port),
-               "PYTHONPATH": str(ROOT), **({"LVP_REDIS_URL": redis.url} if redis else {})}
+        env = {
+            **os.environ,
+            "LVP_API_KEYS": KEY,
+            "LVP_STORE": f"{tmp}/store",
+            "LVP_PORT": str(port),
+            "PYTHONPATH": str(ROOT),
+            **({"LVP_REDIS_URL": redis.url} if redis else {}),
+        }
         max_connections = int(env.get("LVP_MAX_CONNECTIONS", "1000"))
         gateway = subprocess.Popen([sys.executable, "-m", "services.gateway"], cwd=ROOT, env=env)
         try:
@@ -150,25 +161,38 @@ def main() -> None:
                     if time.monotonic() > deadline:
                         raise
                 time.sleep(0.1)
-            plan = httpx.post(f"{url}/v1/plans", headers={"Authorization": f"Bearer {KEY}"}, timeout=30,
-                              files=[("image", ("a.jpg", scene(), "image/jpeg")),
-                                     ("instruction", (None, "pick up the cup"))]).json()["id"]
+            plan = httpx.post(
+                f"{url}/v1/plans",
+                headers={"Authorization": f"Bearer {KEY}"},
+                timeout=30,
+                files=[("image", ("a.jpg", scene(), "image/jpeg")), ("instruction", (None, "pick up the cup"))],
+            ).json()["id"]
             for connections in (64, 256):
                 rate, p50, p99, bad = status_load(port, plan, connections)
-                print(f"GET /v1/plans/{{id}}, {connections:3d} connections: {rate:7.0f} req/s, p50 {p50:6.1f} ms, "
-                      f"p99 {p99:6.1f} ms, non-2xx {bad}   (target 0)")
-            multipart_head = (b"--b\r\nContent-Disposition: form-data; name=\"image\"; filename=\"a.png\"\r\n"
-                              b"Content-Type: image/png\r\n\r\n")
-            for media, first in (("multipart/form-data; boundary=b", multipart_head),
-                                 ("application/json", b'{"instruction": "a", "image": "data:image/png;base64,')):
+                print(
+                    f"GET /v1/plans/{{id}}, {connections:3d} connections: {rate:7.0f} req/s, p50 {p50:6.1f} ms, "
+                    f"p99 {p99:6.1f} ms, non-2xx {bad}   (target 0)"
+                )
+            multipart_head = (
+                b'--b\r\nContent-Disposition: form-data; name="image"; filename="a.png"\r\n'
+                b"Content-Type: image/png\r\n\r\n"
+            )
+            for media, first in (
+                ("multipart/form-data; boundary=b", multipart_head),
+                ("application/json", b'{"instruction": "a", "image": "data:image/png;base64,'),
+            ):
                 extra, status = peak_rss_during_upload(port, gateway.pid, media, first)
-                print(f"100 MB chunked {media.split(';')[0]} upload: peak RSS {extra:5.1f} MB above idle, "
-                      f"answered {status}   (target < 100 MB)")
+                print(
+                    f"100 MB chunked {media.split(';')[0]} upload: peak RSS {extra:5.1f} MB above idle, "
+                    f"answered {status}   (target < 100 MB)"
+                )
             time.sleep(LINGER_S + 0.5)  # the uploads' connections are gone
             held, status = idle_connections_held(port, max_connections + 2 * BATCH)
             alive = httpx.get(f"{url}/healthz", timeout=5).status_code
-            print(f"idle connections held before refusing: {held} (LVP_MAX_CONNECTIONS {max_connections}); "
-                  f"the next got {status}; /healthz then answered {alive}   (target: refuses, stays up)")
+            print(
+                f"idle connections held before refusing: {held} (LVP_MAX_CONNECTIONS {max_connections}); "
+                f"the next got {status}; /healthz then answered {alive}   (target: refuses, stays up)"
+            )
         finally:
             gateway.terminate()
             gateway.wait(10)

@@ -29,11 +29,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from diffusers import AutoencoderKLWan, WanTransformer3DModel  # noqa: E402
+from diffusers import AutoencoderKLWan, WanTransformer3DModel
 
-from services.planner.backends.lvp.flops import transformer_flops  # noqa: E402
-from services.planner.backends.lvp.loader import CONFIG_DIR, fp32_rule  # noqa: E402
-from services.planner.backends.lvp.sampler import (  # noqa: E402
+from services.planner.backends.lvp.flops import transformer_flops
+from services.planner.backends.lvp.loader import CONFIG_DIR, fp32_rule
+from services.planner.backends.lvp.sampler import (
     Conditioning,
     DiffusionForcingSampler,
     Guidance,
@@ -44,19 +44,48 @@ from services.planner.backends.lvp.sampler import (  # noqa: E402
 )
 
 # Dense (no sparsity) bf16 tensor-core peaks from the vendor data sheets, TFLOP/s, by device-name fragment.
-PEAK_TFLOPS = {"H100 PCIe": 756.0, "H100 NVL": 835.0, "H100": 989.4, "H200": 989.4, "GH200": 989.4,
-               "A100": 312.0, "L40S": 362.1, "B200": 2250.0}
+PEAK_TFLOPS = {
+    "H100 PCIe": 756.0,
+    "H100 NVL": 835.0,
+    "H100": 989.4,
+    "H200": 989.4,
+    "GH200": 989.4,
+    "A100": 312.0,
+    "L40S": 362.1,
+    "B200": 2250.0,
+}
 GUIDANCE = Guidance(text=2.0, history=1.5)
 PASSES = 3
-MODES = (("3 passes in turn", False, 1), ("3 passes batched", True, 1), ("samples 4, in turn", False, 4),
-         ("samples 4, batched", True, 4))
+MODES = (
+    ("3 passes in turn", False, 1),
+    ("3 passes batched", True, 1),
+    ("samples 4, in turn", False, 4),
+    ("samples 4, batched", True, 4),
+)
 """(label, guidance passes batched, candidates per forward)."""
-SMOKE_TRANSFORMER = {"patch_size": [1, 2, 2], "num_attention_heads": 2, "attention_head_dim": 8, "in_channels": 36,
-                     "out_channels": 16, "text_dim": 32, "freq_dim": 16, "ffn_dim": 32, "num_layers": 2,
-                     "image_dim": 24, "added_kv_proj_dim": 16, "cross_attn_norm": True,
-                     "qk_norm": "rms_norm_across_heads", "eps": 1e-6}
-SMOKE_VAE = {"base_dim": 4, "z_dim": 16, "dim_mult": [1, 2, 4, 4], "num_res_blocks": 2,
-             "temperal_downsample": [False, True, True]}
+SMOKE_TRANSFORMER = {
+    "patch_size": [1, 2, 2],
+    "num_attention_heads": 2,
+    "attention_head_dim": 8,
+    "in_channels": 36,
+    "out_channels": 16,
+    "text_dim": 32,
+    "freq_dim": 16,
+    "ffn_dim": 32,
+    "num_layers": 2,
+    "image_dim": 24,
+    "added_kv_proj_dim": 16,
+    "cross_attn_norm": True,
+    "qk_norm": "rms_norm_across_heads",
+    "eps": 1e-6,
+}
+SMOKE_VAE = {
+    "base_dim": 4,
+    "z_dim": 16,
+    "dim_mult": [1, 2, 4, 4],
+    "num_res_blocks": 2,
+    "temperal_downsample": [False, True, True],
+}
 
 
 @dataclass(frozen=True)
@@ -115,37 +144,52 @@ def conditioning(setup: Setup, latent_height: int, latent_width: int, candidates
     noise generators."""
     config = setup.transformer_config
     height, width = latent_height, latent_width
+
     def draw(*shape: int, dtype: torch.dtype = setup.dtype) -> torch.Tensor:
         return torch.randn(shape, device=setup.device, dtype=dtype)
-    return Conditioning(text=draw(1, 512, config["text_dim"]), empty_text=draw(1, 512, config["text_dim"]),
-                        image=draw(1, 257, config["image_dim"]),
-                        context=draw(1, 16, 1, height, width, dtype=torch.float32),
-                        history_noise=HistoryNoise([torch.Generator().manual_seed(i) for i in range(candidates)]))
+
+    return Conditioning(
+        text=draw(1, 512, config["text_dim"]),
+        empty_text=draw(1, 512, config["text_dim"]),
+        image=draw(1, 257, config["image_dim"]),
+        context=draw(1, 16, 1, height, width, dtype=torch.float32),
+        history_noise=HistoryNoise([torch.Generator().manual_seed(i) for i in range(candidates)]),
+    )
 
 
-def seconds_per_step(sampler: DiffusionForcingSampler, cond: Conditioning, latent_frames: int,
-                     steps: int, device: torch.device) -> float:
+def seconds_per_step(
+    sampler: DiffusionForcingSampler, cond: Conditioning, latent_frames: int, steps: int, device: torch.device
+) -> float:
     """One warm-up step, then the mean over `steps` steps of the real loop (passes + scheduler step), for as many
     candidates as `cond` has history-noise generators."""
+
     def run(count: int) -> None:
         scheduler = new_scheduler()
         set_timesteps(scheduler, count, device)
         generators = [torch.Generator().manual_seed(i) for i in range(len(cond.history_noise.generators))]
         latents = initial_latents(cond.context, latent_frames, generators)
         sampler.sample(latents, cond, GUIDANCE, scheduler, lambda _: None)
+
     run(1)
     return timed(device, lambda: run(steps)) / steps
 
 
-def measure_mode(model: WanTransformer3DModel, cond: Conditioning, latent_frames: int, batched: bool,
-                 steps: int, device: torch.device) -> tuple[float, float | None] | None:
+def measure_mode(
+    model: WanTransformer3DModel,
+    cond: Conditioning,
+    latent_frames: int,
+    batched: bool,
+    steps: int,
+    device: torch.device,
+) -> tuple[float, float | None] | None:
     """(seconds per step, peak GPU memory GiB or None on the CPU), or None when it does not fit in memory."""
     if device.type == "cuda":
         torch.cuda.empty_cache()
         torch.cuda.reset_peak_memory_stats(device)
     try:
-        seconds = seconds_per_step(DiffusionForcingSampler(model, batch_passes=batched), cond, latent_frames,
-                                   steps, device)
+        seconds = seconds_per_step(
+            DiffusionForcingSampler(model, batch_passes=batched), cond, latent_frames, steps, device
+        )
     except torch.OutOfMemoryError:
         return None
     peak = torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else None
@@ -157,8 +201,7 @@ def vae_seconds(setup: Setup) -> tuple[float, float, float]:
     with torch.device(setup.device):
         vae = AutoencoderKLWan.from_config(setup.vae_config).eval().requires_grad_(False)
     video = torch.rand(1, 3, setup.frames, setup.height, setup.width, device=setup.device) * 2 - 1
-    latents = torch.randn(1, 16, 1 + (setup.frames - 1) // 4, setup.height // 8, setup.width // 8,
-                          device=setup.device)
+    latents = torch.randn(1, 16, 1 + (setup.frames - 1) // 4, setup.height // 8, setup.width // 8, device=setup.device)
     with torch.no_grad():
         vae.encode(video[:, :, :1])  # warm-up
         one = timed(setup.device, lambda: vae.encode(video[:, :, :1]))
@@ -180,15 +223,23 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_planner_gpu: no GPU present (torch.cuda.is_available() is False); nothing measured.")
         return 0
     else:
-        setup = Setup(WanTransformer3DModel.load_config(CONFIG_DIR / "transformer"),
-                      AutoencoderKLWan.load_config(CONFIG_DIR / "vae"), 49, 480, 832, torch.device("cuda"),
-                      torch.bfloat16)
+        setup = Setup(
+            WanTransformer3DModel.load_config(CONFIG_DIR / "transformer"),
+            AutoencoderKLWan.load_config(CONFIG_DIR / "vae"),
+            49,
+            480,
+            832,
+            torch.device("cuda"),
+            torch.bfloat16,
+        )
     latent_size = (1 + (setup.frames - 1) // 4, setup.height // 8, setup.width // 8)
     flops_per_step = PASSES * transformer_flops(setup.transformer_config, *latent_size)
     peak = None if args.smoke else peak_flops(setup.device, args.peak_tflops)
     device_name = "CPU (smoke)" if args.smoke else torch.cuda.get_device_name(setup.device)
-    print(f"device: {device_name}; {setup.frames} frames x {setup.height} x {setup.width}, latents {latent_size}, "
-          f"{setup.dtype}; analytic {flops_per_step / 1e12:.1f} TFLOP per step ({PASSES} forwards)")
+    print(
+        f"device: {device_name}; {setup.frames} frames x {setup.height} x {setup.width}, latents {latent_size}, "
+        f"{setup.dtype}; analytic {flops_per_step / 1e12:.1f} TFLOP per step ({PASSES} forwards)"
+    )
 
     model = build_transformer(setup)
     parameters = sum(parameter.numel() for parameter in model.parameters())
@@ -206,8 +257,10 @@ def main(argv: list[str] | None = None) -> int:
         flops = candidates * flops_per_step
         utilisation = f"{100 * flops / (seconds * peak):.1f}%" if peak else "n/a (unknown peak)"
         memory_text = f"{memory:.1f} GiB" if memory is not None else "n/a"
-        print(f"{label:18s}: {seconds:.3f} s/step, {seconds / candidates:.3f} s/step per candidate, "
-              f"peak memory {memory_text}, MFU {utilisation} (target >= 45%)")
+        print(
+            f"{label:18s}: {seconds:.3f} s/step, {seconds / candidates:.3f} s/step per candidate, "
+            f"peak memory {memory_text}, MFU {utilisation} (target >= 45%)"
+        )
     del model
     if not results:
         return 1
@@ -216,10 +269,14 @@ def main(argv: list[str] | None = None) -> int:
     best = min(results.values())
     ours = args.stage_steps * best + encode_one + decode
     reference = args.stage_steps * results.get("3 passes in turn", best) + encode_all + decode
-    print(f"VAE: encode 1 frame {encode_one:.2f} s, encode {setup.frames} frames {encode_all:.2f} s, "
-          f"decode {decode:.2f} s")
-    print(f"{args.stage_steps}-step stage: this backend {ours:.1f} s (best mode, history-only encode); "
-          f"reference pattern {reference:.1f} s (3 sequential passes, full encode); speed-up {reference / ours:.2f}x")
+    print(
+        f"VAE: encode 1 frame {encode_one:.2f} s, encode {setup.frames} frames {encode_all:.2f} s, "
+        f"decode {decode:.2f} s"
+    )
+    print(
+        f"{args.stage_steps}-step stage: this backend {ours:.1f} s (best mode, history-only encode); "
+        f"reference pattern {reference:.1f} s (3 sequential passes, full encode); speed-up {reference / ours:.2f}x"
+    )
     return 0
 
 

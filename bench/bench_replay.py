@@ -58,10 +58,12 @@ def bench(robot_name: str, frames: int) -> None:
     renderer.close()
     faces = sum(len(m.faces) for _, meshes in robot_meshes(robot_name) for m in meshes)
     p90 = statistics.quantiles(cpu_ms, n=10)[-1]
-    print(f"{robot_name}: {WIDTH}x{HEIGHT}, {faces} triangles, {frames} frames: "
-          f"{statistics.median(cpu_ms):.1f} ms median, {p90:.1f} ms p90 CPU per frame "
-          f"(wall {statistics.median(wall_ms):.1f} ms median; goal 50 ms); set-up {setup_cpu:.2f} s CPU "
-          f"({setup_wall:.2f} s wall)")
+    print(
+        f"{robot_name}: {WIDTH}x{HEIGHT}, {faces} triangles, {frames} frames: "
+        f"{statistics.median(cpu_ms):.1f} ms median, {p90:.1f} ms p90 CPU per frame "
+        f"(wall {statistics.median(wall_ms):.1f} ms median; goal 50 ms); set-up {setup_cpu:.2f} s CPU "
+        f"({setup_wall:.2f} s wall)"
+    )
 
 
 def main() -> None:

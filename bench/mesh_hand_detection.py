@@ -18,14 +18,14 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from services.extractor.keypoints import HandKeypointDetector  # noqa: E402
-from shared.geometry import project  # noqa: E402
-from shared.settings import get_settings  # noqa: E402
-from shared.video import decode_frames  # noqa: E402
-from tests.mesh_hand.motion import APPROACHES  # noqa: E402
-from tests.mesh_hand.stages import CAMERA_MOTIONS, render_mesh_stages  # noqa: E402
+from services.extractor.keypoints import HandKeypointDetector
+from shared.geometry import project
+from shared.settings import get_settings
+from shared.video import decode_frames
+from tests.mesh_hand.motion import APPROACHES
+from tests.mesh_hand.stages import CAMERA_MOTIONS, render_mesh_stages
 
 
 def main(seeds: int, size: str) -> None:
@@ -34,8 +34,10 @@ def main(seeds: int, size: str) -> None:
     detector = HandKeypointDetector(get_settings().hand_model)
     detected, render_s, frames_rendered = [], 0.0, 0
     print(f"mesh hand, {size}, {seeds} seeds:")
-    print(f"  {'seed':>4} {'stage':>5} {'approach':<11} {'camera':<6} {'detected %':>10} {'right score':>11} "
-          f"{'2D error px':>11}")
+    print(
+        f"  {'seed':>4} {'stage':>5} {'approach':<11} {'camera':<6} {'detected %':>10} {'right score':>11} "
+        f"{'2D error px':>11}"
+    )
     for seed in range(seeds):
         started = time.perf_counter()
         stages = render_mesh_stages(seed, size, with_release=seed % 5 == 1)  # type: ignore[arg-type]
@@ -45,17 +47,22 @@ def main(seeds: int, size: str) -> None:
             frames_rendered += len(frames)
             track = detector.track(frames, stage.truth.fps, "right")
             k = stage.truth.intrinsics
-            truth_uv = np.stack([project(np.array(f.keypoints_cam), k.fx, k.fy, k.cx, k.cy)
-                                 for f in stage.truth.frames])
+            truth_uv = np.stack(
+                [project(np.array(f.keypoints_cam), k.fx, k.fy, k.cx, k.cy) for f in stage.truth.frames]
+            )
             error = np.linalg.norm(track.uv - truth_uv, axis=2)[track.detected]
             detected.append(track.detected)
             score = track.confidence[track.detected].mean() if track.detected.any() else float("nan")
-            print(f"  {seed:>4} {stage.stage:>5} {APPROACHES[seed % len(APPROACHES)]:<11} "
-                  f"{CAMERA_MOTIONS[seed % len(CAMERA_MOTIONS)]:<6} {100 * track.detected.mean():>10.1f} "
-                  f"{score:>11.2f} {np.median(error) if error.size else float('nan'):>11.1f}")
+            print(
+                f"  {seed:>4} {stage.stage:>5} {APPROACHES[seed % len(APPROACHES)]:<11} "
+                f"{CAMERA_MOTIONS[seed % len(CAMERA_MOTIONS)]:<6} {100 * track.detected.mean():>10.1f} "
+                f"{score:>11.2f} {np.median(error) if error.size else float('nan'):>11.1f}"
+            )
     rates = np.array([d.mean() for d in detected])
-    print(f"  detected, all frames: {100 * np.concatenate(detected).mean():.1f} %; videos at >= 95 %: "
-          f"{(rates >= 0.95).sum()} of {len(rates)}")
+    print(
+        f"  detected, all frames: {100 * np.concatenate(detected).mean():.1f} %; videos at >= 95 %: "
+        f"{(rates >= 0.95).sum()} of {len(rates)}"
+    )
     print(f"  render time per frame (one core): {1000 * render_s / frames_rendered:.0f} ms")
     detector.close()
 

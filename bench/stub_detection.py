@@ -32,8 +32,9 @@ HISTORY = 1
 
 def landmarker(video: bool) -> vision.HandLandmarker:
     mode = vision.RunningMode.VIDEO if video else vision.RunningMode.IMAGE
-    options = vision.HandLandmarkerOptions(base_options=BaseOptions(model_asset_path=str(get_settings().hand_model)),
-                                           running_mode=mode, num_hands=1)
+    options = vision.HandLandmarkerOptions(
+        base_options=BaseOptions(model_asset_path=str(get_settings().hand_model)), running_mode=mode, num_hands=1
+    )
     return vision.HandLandmarker.create_from_options(options)
 
 
@@ -66,15 +67,24 @@ def main() -> None:
     k = Intrinsics(**default_intrinsics(WIDTH, HEIGHT))
     backend = StubBackend()
     render_s, frames_drawn = 0.0, 0
-    stats = {mode: {"found": 0, "frames": 0, "errors": [], "labels": Counter(), "seconds": 0.0}
-             for mode in modes}
+    stats = {mode: {"found": 0, "frames": 0, "errors": [], "labels": Counter(), "seconds": 0.0} for mode in modes}
     motions: Counter = Counter()
     for seed in range(seeds):
         history, state = None, {}
         for stage in (1, 2):
-            inp = StageInput(stage=stage, num_stages=2, instruction="pick up the object", image=image,
-                             history=history, seed=seed, steps=1, text_guidance=0.0, history_guidance=0.0,
-                             intrinsics=k, previous_state=state)
+            inp = StageInput(
+                stage=stage,
+                num_stages=2,
+                instruction="pick up the object",
+                image=image,
+                history=history,
+                seed=seed,
+                steps=1,
+                text_guidance=0.0,
+                history_guidance=0.0,
+                intrinsics=k,
+                previous_state=state,
+            )
             started = time.process_time()
             out = backend.generate(inp, lambda fraction: None)
             render_s += time.process_time() - started
@@ -90,8 +100,9 @@ def main() -> None:
                     s["frames"] += 1
                     if kp is not None:
                         s["found"] += 1
-                        s["errors"].append(np.linalg.norm(kp - project(np.array(f.keypoints_cam), k.fx, k.fy, k.cx,
-                                                                            k.cy), axis=1))
+                        s["errors"].append(
+                            np.linalg.norm(kp - project(np.array(f.keypoints_cam), k.fx, k.fy, k.cx, k.cy), axis=1)
+                        )
             history, state = out.frames[-HISTORY:], out.state
     print(f"stub backend, {seeds} seeds x 2 stages, history {HISTORY} frame(s), {IMAGE.name} background")
     print(f"motions: {dict(motions)}")
@@ -99,9 +110,11 @@ def main() -> None:
     for mode, s in stats.items():
         errors = np.concatenate(s["errors"]) if s["errors"] else np.array([np.nan])
         per_point = np.median(np.stack(s["errors"]), axis=0) if s["errors"] else []
-        print(f"MediaPipe {mode:5s}: detected {s['found']}/{s['frames']} = {s['found'] / s['frames']:.1%} of new "
-              f"frames, median keypoint error {np.median(errors):.1f} px (90th pct {np.percentile(errors, 90):.1f}), "
-              f"{1000 * s['seconds'] / s['frames']:.1f} ms per frame, handedness {dict(s['labels'])}")
+        print(
+            f"MediaPipe {mode:5s}: detected {s['found']}/{s['frames']} = {s['found'] / s['frames']:.1%} of new "
+            f"frames, median keypoint error {np.median(errors):.1f} px (90th pct {np.percentile(errors, 90):.1f}), "
+            f"{1000 * s['seconds'] / s['frames']:.1f} ms per frame, handedness {dict(s['labels'])}"
+        )
         print(f"  median error per keypoint (px): {np.round(per_point, 1).tolist()}")
 
 

@@ -44,8 +44,11 @@ class Client:
     def submit(self, image: Path, instructions: list[str], **options: object) -> dict:
         # Text fields go in as parts without a filename: httpx's `data=` cannot repeat a field.
         parts: list[tuple[str, tuple]] = [("instruction", (None, text)) for text in instructions]
-        parts += [(k, (None, json.dumps(v) if isinstance(v, (dict, list)) else str(v)))
-                  for k, v in options.items() if v is not None]
+        parts += [
+            (k, (None, json.dumps(v) if isinstance(v, (dict, list)) else str(v)))
+            for k, v in options.items()
+            if v is not None
+        ]
         parts.append(("image", (image.name, image.read_bytes(), "application/octet-stream")))
         return self._call("POST", "/v1/plans", files=parts).json()
 
@@ -132,6 +135,8 @@ def status_events(response: httpx.Response) -> Iterator[dict]:
 def _progress_bar(plan: dict, width: int = 30) -> None:
     filled = int(plan["progress"] * width)
     phase = plan["phase"] + (f" stage {plan['stage']}/{plan['num_stages']}" if plan.get("stage") else "")
-    sys.stderr.write(f"\r{plan['id']} [{'#' * filled}{'.' * (width - filled)}] {plan['progress']:4.0%} "
-                     f"{plan['status']:<9} {phase:<22}")
+    sys.stderr.write(
+        f"\r{plan['id']} [{'#' * filled}{'.' * (width - filled)}] {plan['progress']:4.0%} "
+        f"{plan['status']:<9} {phase:<22}"
+    )
     sys.stderr.flush()

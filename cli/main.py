@@ -1,13 +1,13 @@
 """`lvp`: the command line of the Large Video Planner service.
 
-    lvp serve                                  the local stack on 127.0.0.1:8000 (Ctrl-C stops it)
-    lvp demo --out out                         start the stack, run the bundled example, download, stop
-    lvp plan IMAGE "instruction" [...] --wait --out DIR
-    lvp status ID
-    lvp export ID --format mcap|lerobot -o FILE   ROS 2 MCAP, or a LeRobot dataset (tar)
-    lvp extract VIDEO.mp4 [--intrinsics fx,fy,cx,cy] [--depth D.png] -o trajectory.json   (no service needed)
-    lvp execute trajectory.json --robot franka_panda -o commands.json                    (no service needed)
-    lvp convert --model-dir DIR --out DIR          LVP checkpoint -> diffusers-format safetensors folder
+lvp serve                                  the local stack on 127.0.0.1:8000 (Ctrl-C stops it)
+lvp demo --out out                         start the stack, run the bundled example, download, stop
+lvp plan IMAGE "instruction" [...] --wait --out DIR
+lvp status ID
+lvp export ID --format mcap|lerobot -o FILE   ROS 2 MCAP, or a LeRobot dataset (tar)
+lvp extract VIDEO.mp4 [--intrinsics fx,fy,cx,cy] [--depth D.png] -o trajectory.json   (no service needed)
+lvp execute trajectory.json --robot franka_panda -o commands.json                    (no service needed)
+lvp convert --model-dir DIR --out DIR          LVP checkpoint -> diffusers-format safetensors folder
 """
 
 import argparse
@@ -61,8 +61,13 @@ def _demo(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     settings = get_settings()
     client = Client(args.url or settings.url, args.key or settings.api_key)
-    options = {"robot": args.robot, "seed": args.seed, "steps": args.steps, "history_frames": args.history_frames,
-               "samples": args.samples}
+    options = {
+        "robot": args.robot,
+        "seed": args.seed,
+        "steps": args.steps,
+        "history_frames": args.history_frames,
+        "samples": args.samples,
+    }
     if not args.wait:
         plan = client.submit(Path(args.image), args.instruction, **options)
         print(json.dumps(plan, indent=2))
@@ -104,8 +109,11 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out")
     demo.set_defaults(run=_demo)
 
-    for name, run, text in (("plan", _plan, "submit a plan"), ("status", _status, "show a plan"),
-                            ("export", _export, "download a plan's commands as ROS 2 MCAP or a LeRobot dataset")):
+    for name, run, text in (
+        ("plan", _plan, "submit a plan"),
+        ("status", _status, "show a plan"),
+        ("export", _export, "download a plan's commands as ROS 2 MCAP or a LeRobot dataset"),
+    ):
         sub = commands.add_parser(name, help=text)
         sub.add_argument("--url", help="gateway URL (default: LVP_URL)")
         sub.add_argument("--key", help="API key (default: LVP_API_KEY)")
@@ -124,8 +132,13 @@ def parser() -> argparse.ArgumentParser:
         sub.add_argument("--seed", type=int)
         sub.add_argument("--steps", type=int)
         sub.add_argument("--history-frames", type=int, choices=[1, 5, 9, 13, 17, 21])
-        sub.add_argument("--samples", type=int, choices=range(1, 9), metavar="1..8",
-                         help="candidates per stage (best-of-N): each is scored, the best continues the plan")
+        sub.add_argument(
+            "--samples",
+            type=int,
+            choices=range(1, 9),
+            metavar="1..8",
+            help="candidates per stage (best-of-N): each is scored, the best continues the plan",
+        )
         sub.add_argument("--wait", action="store_true", help="follow the plan with a progress bar until it ends")
         sub.add_argument("--out", help="with --wait: download every artifact into OUT/<plan id>/")
 

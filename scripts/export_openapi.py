@@ -1,7 +1,7 @@
 """Write openapi/openapi.json (from the gateway app) and openapi/schemas/*.json (every artifact's JSON Schema).
 
-    python scripts/export_openapi.py          # write
-    python scripts/export_openapi.py --check  # exit 1 if the files differ from the code
+python scripts/export_openapi.py          # write
+python scripts/export_openapi.py --check  # exit 1 if the files differ from the code
 """
 
 import json

@@ -47,12 +47,13 @@ def _shadow(canvas: np.ndarray, centre: tuple[int, int], axes: tuple[int, int], 
     canvas *= 1.0 - strength * mask[..., None]
 
 
-def _shaded_ellipse(canvas: np.ndarray, centre: tuple[int, int], axes: tuple[int, int], rgb: tuple[int, int, int],
-                    angle: float = 0.0) -> None:
+def _shaded_ellipse(
+    canvas: np.ndarray, centre: tuple[int, int], axes: tuple[int, int], rgb: tuple[int, int, int], angle: float = 0.0
+) -> None:
     """A filled ellipse lit from the upper left: brighter toward the light, darker at the rim."""
     mask = np.zeros(canvas.shape[:2], np.uint8)
     cv2.ellipse(mask, centre, axes, angle, 0, 360, 255, -1, cv2.LINE_AA)
-    v, u = np.mgrid[0:canvas.shape[0], 0:canvas.shape[1]]
+    v, u = np.mgrid[0 : canvas.shape[0], 0 : canvas.shape[1]]
     du, dv = (u - centre[0]) / max(axes[0], 1), (v - centre[1]) / max(axes[1], 1)
     light = np.clip(1.05 - 0.35 * np.hypot(du + 0.35, dv + 0.45), 0.55, 1.1)
     alpha = (mask / 255.0)[..., None]
@@ -63,7 +64,7 @@ def draw() -> np.ndarray:
     """The scene, (HEIGHT, WIDTH, 3) uint8 RGB."""
     rng = np.random.default_rng(20240521)
     canvas = np.concatenate([_wall(), _table(rng)]).astype(np.float32)
-    canvas[HORIZON - 3:HORIZON + 2] *= 0.8
+    canvas[HORIZON - 3 : HORIZON + 2] *= 0.8
     # Plate, then the objects front to back-ish, each with a soft contact shadow.
     _shadow(canvas, (250, 352), (92, 30), 0.35)
     _shaded_ellipse(canvas, (244, 340), (95, 36), (236, 236, 230))

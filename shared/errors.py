@@ -1,6 +1,8 @@
 """The project's error hierarchy. Each error carries the HTTP status and title of its problem detail;
 the gateway maps every one of them to application/problem+json in one handler."""
 
+from typing import Any
+
 
 class LVPError(Exception):
     status = 500
@@ -90,7 +92,7 @@ class StageFailed(LVPError):
 class Relayed(LVPError):
     """A problem a worker reported, answered by the gateway as it came (status, title, detail, report)."""
 
-    def __init__(self, problem: dict) -> None:
+    def __init__(self, problem: dict[str, Any]) -> None:
         super().__init__(problem.get("detail", ""), report=problem.get("report"))
         self.status = int(problem.get("status", 500))
         self.title = problem.get("title", self.title)

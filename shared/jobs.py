@@ -42,12 +42,18 @@ INPUTS_POLL_S = 0.5
 
 
 def problem_for(error: LVPError, instance: str) -> Problem:
-    return Problem(type=f"/problems/{error.slug}", title=error.title, status=error.status, detail=error.detail,
-                   instance=instance)
+    return Problem(
+        type=f"/problems/{error.slug}", title=error.title, status=error.status, detail=error.detail, instance=instance
+    )
 
 
-def publish_artifacts(store: LocalStore, records: PlanRecords, plan_id: str, changed: Collection[str] | None = None,
-                      fence: Fence | None = None) -> None:
+def publish_artifacts(
+    store: LocalStore,
+    records: PlanRecords,
+    plan_id: str,
+    changed: Collection[str] | None = None,
+    fence: Fence | None = None,
+) -> None:
     """Rewrite the manifest and the record's artifact list after files were written (`changed`; None: any).
     Call it holding the plan's lock."""
     manifest = store.write_manifest(plan_id, changed)
@@ -57,8 +63,9 @@ def publish_artifacts(store: LocalStore, records: PlanRecords, plan_id: str, cha
 class JobContext:
     """Handle on one attempt of one job of one plan."""
 
-    def __init__(self, records: PlanRecords, store: LocalStore, record: PlanRecord, job: JobRef,
-                 depends_on: Collection[str] = ()) -> None:
+    def __init__(
+        self, records: PlanRecords, store: LocalStore, record: PlanRecord, job: JobRef, depends_on: Collection[str] = ()
+    ) -> None:
         self.records = records
         self.store = store
         self.record = record
@@ -98,11 +105,19 @@ class JobContext:
                 return False
             self.fence = Fence(self.job.name, self.records.attempt(self.plan_id, self.job.name) + 1)
             self.state = record.jobs[self.job.name].model_copy(
-                update={"status": "running", "progress": 0.0, "started_at": now(), "finished_at": None,
-                        "attempts": self.fence.attempt, "backend": backend, "error": None}
+                update={
+                    "status": "running",
+                    "progress": 0.0,
+                    "started_at": now(),
+                    "finished_at": None,
+                    "attempts": self.fence.attempt,
+                    "backend": backend,
+                    "error": None,
+                }
             )
-            self.records.set_state(self.plan_id, "running", PHASES[self.job.queue], jobs=[self.state],
-                                   fence=self.fence, starts=True)
+            self.records.set_state(
+                self.plan_id, "running", PHASES[self.job.queue], jobs=[self.state], fence=self.fence, starts=True
+            )
         return True
 
     def progress(self, fraction: float) -> None:
@@ -141,8 +156,9 @@ class JobContext:
         self.state = self.state.model_copy(update={"status": status, "finished_at": now(), "error": problem})
         with self.store.lock(self.plan_id):
             if status == "failed":
-                self.records.set_state(self.plan_id, "failed", self.record.phase, error=problem, jobs=[self.state],
-                                       fence=self.fence)
+                self.records.set_state(
+                    self.plan_id, "failed", self.record.phase, error=problem, jobs=[self.state], fence=self.fence
+                )
             else:
                 self.records.set_job(self.plan_id, self.state, force=True, fence=self.fence)
 
@@ -154,7 +170,9 @@ def current_connection() -> Redis:
     return current.connection
 
 
-def run_job(plan_id: str, job_name: str, core: Callable[[JobContext], None], backend: str | None = None) -> dict:
+def run_job(
+    plan_id: str, job_name: str, core: Callable[[JobContext], None], backend: str | None = None
+) -> dict[str, Any]:
     """Run `core` as a new attempt of job `job_name` of plan `plan_id`, keeping the plan record true whatever
     happens."""
     settings = get_settings()
@@ -194,8 +212,16 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
         return "failed"
     except JobTimeoutException:
         limit = get_current_job().timeout  # type: ignore[union-attr]  # run_job runs only inside an RQ job
-        ctx.end("failed", Problem(type="/problems/time-limit", title="Time limit exceeded", status=504,
-                                  detail=f"{ctx.job.name} exceeded its time limit of {limit} s", instance=instance))
+        ctx.end(
+            "failed",
+            Problem(
+                type="/problems/time-limit",
+                title="Time limit exceeded",
+                status=504,
+                detail=f"{ctx.job.name} exceeded its time limit of {limit} s",
+                instance=instance,
+            ),
+        )
         return "failed"
     except Exception:
         log.exception("job %s of plan %s crashed", ctx.job.name, ctx.plan_id)
@@ -203,9 +229,16 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
         if rq_job is not None and (rq_job.retries_left or 0) > 0:
             ctx.records.set_job(ctx.plan_id, ctx.state.model_copy(update={"status": "queued"}), fence=ctx.fence)
         else:
-            ctx.end("failed", Problem(type="/problems/internal", title="Internal error", status=500,
-                                      detail=f"{ctx.job.name} failed unexpectedly; see the worker's log",
-                                      instance=instance))
+            ctx.end(
+                "failed",
+                Problem(
+                    type="/problems/internal",
+                    title="Internal error",
+                    status=500,
+                    detail=f"{ctx.job.name} failed unexpectedly; see the worker's log",
+                    instance=instance,
+                ),
+            )
         raise
 
 
@@ -220,13 +253,23 @@ def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any
     if (job.retries_left or 0) > 0:
         records.set_job(plan_id, state.model_copy(update={"status": "queued"}))
         return
-    problem = Problem(type="/problems/worker-lost", title="Worker lost", status=500, instance=f"/v1/plans/{plan_id}",
-                      detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)")
+    problem = Problem(
+        type="/problems/worker-lost",
+        title="Worker lost",
+        status=500,
+        instance=f"/v1/plans/{plan_id}",
+        detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)",
+    )
     store = open_store(get_settings().store)
     with store.lock(plan_id):
         try:  # the lost attempt may have died between writing a file and listing it
             publish_artifacts(store, records, plan_id)
         except InsufficientStorage:
             log.warning("plan %s: no space left to rewrite its manifest", plan_id)
-        records.set_state(plan_id, "failed", record.phase, error=problem,
-                          jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})])
+        records.set_state(
+            plan_id,
+            "failed",
+            record.phase,
+            error=problem,
+            jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})],
+        )

@@ -5,10 +5,10 @@ the same two JSON arguments, `(plan_id, job_name)`; its inputs and outputs go th
 """
 
 from redis import Redis
+from redis.asyncio import Redis as AsyncRedis
 from redis.backoff import ExponentialBackoff
 from redis.exceptions import ConnectionError, TimeoutError
 from redis.retry import Retry as RedisRetry
-from redis.asyncio import Redis as AsyncRedis
 from rq import Callback, Queue, Retry
 from rq.exceptions import NoSuchJobError
 from rq.job import Job, JobStatus
@@ -42,8 +42,9 @@ def _retry() -> RedisRetry:
 
 
 def connect(settings: Settings) -> Redis:
-    return Redis.from_url(_url(settings), health_check_interval=30, socket_timeout=10, retry=_retry(),
-                          retry_on_error=RETRY_ERRORS)
+    return Redis.from_url(
+        _url(settings), health_check_interval=30, socket_timeout=10, retry=_retry(), retry_on_error=RETRY_ERRORS
+    )
 
 
 def connect_async(settings: Settings) -> AsyncRedis:
@@ -71,14 +72,33 @@ def candidate_jobs(stage: int, samples: int, robot: str) -> list[JobRef]:
     waiting for all of them."""
     jobs: list[JobRef] = []
     for i in range(1, samples + 1):
-        jobs.append(JobRef(name=f"extractor-{stage}-{i}", queue="extractor", func=CANDIDATE_EXTRACTOR_JOB,
-                           stage=stage, candidate=i, weight=0.2, depends_on=[f"planner-{stage}"]))
+        jobs.append(
+            JobRef(
+                name=f"extractor-{stage}-{i}",
+                queue="extractor",
+                func=CANDIDATE_EXTRACTOR_JOB,
+                stage=stage,
+                candidate=i,
+                weight=0.2,
+                depends_on=[f"planner-{stage}"],
+            )
+        )
         if robot != "none":
-            jobs.append(JobRef(name=f"executor-{stage}-{i}", queue="executor", func=CANDIDATE_EXECUTOR_JOB,
-                               stage=stage, candidate=i, weight=0.03, depends_on=[f"extractor-{stage}-{i}"]))
+            jobs.append(
+                JobRef(
+                    name=f"executor-{stage}-{i}",
+                    queue="executor",
+                    func=CANDIDATE_EXECUTOR_JOB,
+                    stage=stage,
+                    candidate=i,
+                    weight=0.03,
+                    depends_on=[f"extractor-{stage}-{i}"],
+                )
+            )
     last = [job.name for job in jobs if job.name.startswith("executor-" if robot != "none" else "extractor-")]
-    return jobs + [JobRef(name=f"select-{stage}", queue="extractor", func=SELECT_JOB, stage=stage, weight=0.02,
-                          depends_on=last)]
+    return jobs + [
+        JobRef(name=f"select-{stage}", queue="extractor", func=SELECT_JOB, stage=stage, weight=0.02, depends_on=last)
+    ]
 
 
 def plan_chain(num_stages: int, robot: str, samples: int = 1) -> list[JobRef]:
@@ -107,7 +127,7 @@ def enqueue_chain(redis: Redis, spec: PlanSpec, settings: Settings) -> None:
             job.func,
             args=(spec.id, job.name),
             job_id=rq_job_id(spec.id, job),
-            depends_on=depends_on or None,
+            depends_on=depends_on or None,  # type: ignore[arg-type]  # rq types the list invariantly
             timeout=timeout,
             result_ttl=settings.result_ttl_s,
             failure_ttl=settings.failed_ttl_s,

@@ -11,7 +11,7 @@ script compares it with the writer's `Fence`, and a write from an older attempt 
 """
 
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -41,6 +41,11 @@ UPDATES = "lvp:plan-updates"
 
 
 @lru_cache(maxsize=4096)
+def text(value: bytes | str) -> str:
+    """A Redis reply as text: the clients here answer bytes, redis-py's types also allow str."""
+    return value.decode() if isinstance(value, bytes) else value
+
+
 def _spec(text: str) -> PlanSpec:
     """Specs never change once written, and status polling parses the same one again and again."""
     return PlanSpec.model_validate_json(text)
@@ -111,7 +116,7 @@ class PlanRecords:
         for job in spec.jobs:
             fields[f"job:{job.name}"] = JobState(name=job.name, stage=job.stage).model_dump_json()
         pipe = self.redis.pipeline()
-        pipe.hset(plan_key(spec.id), mapping=fields)
+        pipe.hset(plan_key(spec.id), mapping=fields)  # type: ignore[arg-type]  # redis-py's Mapping keys are invariant
         # Score 0 for all: the set orders by id, and ids sort by creation time.
         pipe.zadd(owner_key(spec.owner, spec.kind), {spec.id: 0})
         if self.ttl_s:
@@ -123,11 +128,11 @@ class PlanRecords:
         return self.parse(self.redis.hgetall(plan_key(plan_id)))
 
     @staticmethod
-    def parse(raw: dict[bytes, bytes]) -> PlanRecord | None:
+    def parse(raw: Mapping[bytes | str, bytes | str]) -> PlanRecord | None:
         """A record from the raw hash (as an async client reads it); None for a missing plan."""
         if not raw:
             return None
-        fields = {k.decode(): v.decode() for k, v in raw.items()}
+        fields = {text(k): text(v) for k, v in raw.items()}
         spec = _spec(fields["spec"])
         jobs = {j.name: _job_state(fields[f"job:{j.name}"]) for j in spec.jobs}
         return PlanRecord(
@@ -147,16 +152,25 @@ class PlanRecords:
         pipe.publish(UPDATES, plan_key(spec.id))
         pipe.execute()
 
-    def _set(self, plan_id: str, fields: dict[str, str], force: bool = False, fence: Fence | None = None,
-             starts: bool = False) -> str | None:
+    def _set(
+        self,
+        plan_id: str,
+        fields: dict[str, str],
+        force: bool = False,
+        fence: Fence | None = None,
+        starts: bool = False,
+    ) -> str | None:
         """Write live-state fields unless the plan has ended (or `force`). With `fence`, only while its attempt is
         the job's latest (else Superseded); with `starts`, the fence's attempt becomes the latest, if the one before
         it was. Returns the status before the write (None for a missing plan)."""
         fields = {**fields, "updated_at": now().isoformat()}
         guard = ["", "", ""]
         if fence is not None:
-            guard = [fence.field, str(fence.attempt - 1 if starts else fence.attempt), str(fence.attempt) if starts
-                     else ""]
+            guard = [
+                fence.field,
+                str(fence.attempt - 1 if starts else fence.attempt),
+                str(fence.attempt) if starts else "",
+            ]
         args = ["1" if force else "0", *guard, *(x for pair in fields.items() for x in pair)]
         result = self._guarded(keys=[plan_key(plan_id), UPDATES], args=args)
         previous = result.decode() if isinstance(result, bytes) else None
@@ -169,11 +183,17 @@ class PlanRecords:
         return self._set(plan_id, {f"job:{job.name}": job.model_dump_json()}, force=force, fence=fence)
 
     def set_state(
-        self, plan_id: str, status: Status, phase: Phase, error: Problem | None = None, jobs: Iterable[JobState] = (),
-        fence: Fence | None = None, starts: bool = False,
+        self,
+        plan_id: str,
+        status: Status,
+        phase: Phase,
+        error: Problem | None = None,
+        jobs: Iterable[JobState] = (),
+        fence: Fence | None = None,
+        starts: bool = False,
     ) -> str | None:
         """Move the plan to `status`/`phase` (with these jobs' states in the same write); no-op once it has ended."""
-        fields = {"status": status, "phase": phase}
+        fields: dict[str, str] = {"status": status, "phase": phase}
         if error is not None:
             fields["error"] = error.model_dump_json(exclude_none=True)
         for job in jobs:
@@ -187,7 +207,7 @@ class PlanRecords:
 
     def status(self, plan_id: str) -> str | None:
         value = self.redis.hget(plan_key(plan_id), "status")
-        return value.decode() if value else None
+        return text(value) if value else None
 
     def set_artifacts(self, plan_id: str, names: list[str], fence: Fence | None = None) -> None:
         """The names the plan's downloads answer for; a fenced write (a job's) lands only while the plan runs."""
@@ -197,4 +217,4 @@ class PlanRecords:
         """Ids of the owner's plans (or extractions) older than `cursor` (all when None), newest first."""
         top = f"({cursor}" if cursor else "+"
         ids = self.redis.zrevrangebylex(owner_key(owner, kind), top, "-", start=0, num=limit)
-        return [i.decode() for i in ids]
+        return [text(i) for i in ids]

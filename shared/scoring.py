@@ -19,8 +19,13 @@ from shared.schemas.commands import RobotCommands
 from shared.schemas.stage import CandidateScore
 from shared.schemas.trajectory import HandTrajectory
 
-WEIGHTS = {"measured_fraction": 0.30, "camera_stillness": 0.10, "ik_reached_fraction": 0.30,
-           "joint_limit_margin": 0.10, "smoothness": 0.20}
+WEIGHTS = {
+    "measured_fraction": 0.30,
+    "camera_stillness": 0.10,
+    "ik_reached_fraction": 0.30,
+    "joint_limit_margin": 0.10,
+    "smoothness": 0.20,
+}
 JERK_SCALE = 50.0
 """m/s^3: the mean wrist jerk at which smoothness is 1/2; the stub's smooth reaches measure 38-58 m/s^3 through
 the extractor (seeds 0-3), a jittery track several times that."""
@@ -41,8 +46,14 @@ def joint_limit_margin(commands: RobotCommands) -> float:
     return float(np.clip(margin.min(), 0.0, 1.0))
 
 
-def score_candidate(stage: int, candidate: int, seed: int, trajectory: HandTrajectory | None,
-                    commands: RobotCommands | None, problem: str | None = None) -> CandidateScore:
+def score_candidate(
+    stage: int,
+    candidate: int,
+    seed: int,
+    trajectory: HandTrajectory | None,
+    commands: RobotCommands | None,
+    problem: str | None = None,
+) -> CandidateScore:
     """The candidate's score from its trajectory (None: extraction failed, with `problem` saying why) and its
     commands (None without a robot, or when execution could not run)."""
     fields: dict[str, float | None] = dict.fromkeys(WEIGHTS)
@@ -62,8 +73,16 @@ def score_candidate(stage: int, candidate: int, seed: int, trajectory: HandTraje
     present = {name: value for name, value in fields.items() if value is not None}
     total = sum(WEIGHTS[name] for name in present)
     score = sum(WEIGHTS[name] * value for name, value in present.items()) / total if trajectory and total else 0.0
-    return CandidateScore(stage=stage, candidate=candidate, seed=seed, score=round(score, 6), **fields, **extra,
-                          weights=WEIGHTS, problem=problem)
+    return CandidateScore(
+        stage=stage,
+        candidate=candidate,
+        seed=seed,
+        score=round(score, 6),
+        **fields,
+        **extra,
+        weights=WEIGHTS,
+        problem=problem,
+    )
 
 
 def choose(scores: list[CandidateScore]) -> list[CandidateScore]:

@@ -4,6 +4,8 @@ It runs on the extractor queue (light CPU work) once every candidate's extractio
 the next planner stage continues from the stage it adopted.
 """
 
+from typing import Any
+
 from shared.jobs import JobContext, run_job
 from shared.schemas.commands import RobotCommands
 from shared.schemas.common import Problem
@@ -13,7 +15,7 @@ from shared.scoring import choose, score_candidate
 from shared.stages import PROBLEM, SCORE, STAGE_JSON, adopt, candidate_folder, stage_folder, write_plan_video
 
 
-def select_stage(plan_id: str, job_name: str) -> dict:
+def select_stage(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: choose the candidate of stage `job.stage` that continues plan `plan_id`."""
     return run_job(plan_id, job_name, _select)
 
@@ -24,22 +26,30 @@ def _select(ctx: JobContext) -> None:
     infos, scores = [], []
     for candidate in range(1, spec.options.samples + 1):
         folder = candidate_folder(stage, candidate)
-        def read(name: str) -> bytes | None:
+
+        def read(name: str, folder: str = folder) -> bytes | None:
             return store.get(spec.id, f"{folder}/{name}") if store.exists(spec.id, f"{folder}/{name}") else None
+
         info = StageInfo.model_validate_json(store.get(spec.id, f"{folder}/{STAGE_JSON}"))
         trajectory, commands, problem = read("trajectory.json"), read("commands.json"), read(PROBLEM)
         infos.append(info)
-        scores.append(score_candidate(
-            stage, candidate, info.seed,
-            HandTrajectory.model_validate_json(trajectory) if trajectory else None,
-            RobotCommands.model_validate_json(commands) if commands else None,
-            Problem.model_validate_json(problem).detail if problem else None,
-        ))
+        scores.append(
+            score_candidate(
+                stage,
+                candidate,
+                info.seed,
+                HandTrajectory.model_validate_json(trajectory) if trajectory else None,
+                RobotCommands.model_validate_json(commands) if commands else None,
+                Problem.model_validate_json(problem).detail if problem else None,
+            )
+        )
         ctx.progress(0.5 * candidate / spec.options.samples)
     scores = choose(scores)
     for score in scores:
-        ctx.put(f"{candidate_folder(stage, score.candidate)}/{SCORE}",
-                score.model_dump_json(by_alias=True, indent=2).encode())
+        ctx.put(
+            f"{candidate_folder(stage, score.candidate)}/{SCORE}",
+            score.model_dump_json(by_alias=True, indent=2).encode(),
+        )
     chosen = next(score for score in scores if score.chosen)
     adopt(store, spec.id, stage, chosen.candidate, ctx.put)
     info = infos[chosen.candidate - 1].model_copy(update={"candidates": scores})

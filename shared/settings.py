@@ -12,15 +12,19 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="LVP_", extra="ignore")
 
     redis_url: str | None = Field(
-        None, description="Redis URL. Unset: `lvp serve` starts an embedded Redis (append-only file in `redis/` "
-        "beside the store) and sets it."
+        None,
+        description="Redis URL. Unset: `lvp serve` starts an embedded Redis (append-only file in `redis/` "
+        "beside the store) and sets it.",
     )
-    store: str = Field("./data/artifacts", description="Artifact store folder (an S3-compatible store is planned, not built yet).")
+    store: str = Field(
+        "./data/artifacts", description="Artifact store folder (an S3-compatible store is planned, not built yet)."
+    )
     planner_backend: Literal["stub", "lvp"] = Field("stub", description="Video planner backend.")
     model_dir: Path | None = Field(None, description="Folder with the LVP checkpoint and Wan 2.1 files (backend lvp).")
     model_config_dir: Path | None = Field(
-        None, description="Folder of the lvp model's config.json files (transformer/, vae/, text_encoder/, "
-        "image_encoder/); unset: the Wan 2.1 I2V 14B configs shipped in the repo. Tests point it at tiny ones."
+        None,
+        description="Folder of the lvp model's config.json files (transformer/, vae/, text_encoder/, "
+        "image_encoder/); unset: the Wan 2.1 I2V 14B configs shipped in the repo. Tests point it at tiny ones.",
     )
     planner_device: str = Field(
         "auto", description="Device of the lvp backend: auto (first CUDA device, else CPU), cuda, cuda:N or cpu."
@@ -32,8 +36,10 @@ class Settings(BaseSettings):
         False, description="Run the lvp guidance passes as one batched forward (faster, ~3x activation memory)."
     )
     planner_max_batch: int = Field(
-        4, ge=1, description="Most candidates of a stage (best-of-N `samples`) the lvp backend denoises in one "
-        "batched forward; more run in further chunks."
+        4,
+        ge=1,
+        description="Most candidates of a stage (best-of-N `samples`) the lvp backend denoises in one "
+        "batched forward; more run in further chunks.",
     )
     planner_offload_encoders: bool = Field(
         False, description="Keep the lvp text and image encoders in CPU memory between encodings (~12 GB less GPU)."
@@ -62,15 +68,18 @@ class Settings(BaseSettings):
     max_queue_depth: int = Field(1000, description="Above this many queued planner jobs, POST answers 503.")
     rate_limit_per_minute: int = Field(120, description="POSTs per API key per minute; above it 429.")
     store_min_free_mb: float = Field(
-        512, ge=0, description="Below this much free space on the artifact store, MiB, /readyz is unready and POST "
-        "answers 507."
+        512,
+        ge=0,
+        description="Below this much free space on the artifact store, MiB, /readyz is unready and POST answers 507.",
     )
     max_connections: int = Field(
         1000, ge=1, description="Open connections one gateway process holds; beyond it a new one gets 503."
     )
     read_timeout_s: float = Field(
-        10, gt=0, description="Request headers must arrive within this many seconds, and a body must bring "
-        "LVP_MIN_BODY_RATE x this many bytes in each such period; else 408."
+        10,
+        gt=0,
+        description="Request headers must arrive within this many seconds, and a body must bring "
+        "LVP_MIN_BODY_RATE x this many bytes in each such period; else 408.",
     )
     min_body_rate: int = Field(16384, ge=1, description="Slowest accepted request body, bytes per second.")
     redis_pool_size: int = Field(

@@ -40,8 +40,9 @@ def adopt(store: LocalStore, plan_id: str, stage: int, candidate: int, put: Put)
             put(f"{stage_folder(stage)}/{name}", store.get(plan_id, source))
 
 
-def write_plan_video(store: LocalStore, plan_id: str, history_frames: int, last_stage: int, fps: float,
-                     put: Put) -> None:
+def write_plan_video(
+    store: LocalStore, plan_id: str, history_frames: int, last_stage: int, fps: float, put: Put
+) -> None:
     """`video.mp4`: stages 1..last_stage joined, each later stage without the `history_frames` it repeats (the
     reference appends all 49 frames of every stage, so its history frames appear twice)."""
     parts = [decode_frames(store.get(plan_id, f"{stage_folder(k)}/{VIDEO}")) for k in range(1, last_stage + 1)]

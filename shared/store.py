@@ -72,8 +72,7 @@ class LocalStore:
         folder = self.root / check_plan_id(plan_id)
         if not folder.is_dir():
             return []
-        return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
-                      if p.is_file() and not is_temporary(p))
+        return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() and not is_temporary(p))
 
     def write_manifest(self, plan_id: str, changed: Collection[str] | None = None) -> Manifest:
         """Digest the plan's artifacts and store `manifest.json` beside them. With `changed`, the names just
@@ -87,8 +86,9 @@ class LocalStore:
             entry = known.get(name)
             if entry is None or name in (changed or ()):
                 data = self.get(plan_id, name)
-                entry = ArtifactEntry(name=name, size=len(data), sha256=hashlib.sha256(data).hexdigest(),
-                                      content_type=content_type(name))
+                entry = ArtifactEntry(
+                    name=name, size=len(data), sha256=hashlib.sha256(data).hexdigest(), content_type=content_type(name)
+                )
             entries.append(entry)
         manifest = Manifest(plan_id=plan_id, artifacts=entries)
         self.put(plan_id, MANIFEST, manifest.model_dump_json(by_alias=True, indent=2).encode())
@@ -126,8 +126,10 @@ class LocalStore:
         """Why a store with `free_bytes` free is too full to take more work (`LVP_STORE_MIN_FREE_MB`), or None."""
         if free_bytes >= min_free_mb * MIB:
             return None
-        return (f"the artifact store has {free_bytes / MIB:.1f} MiB free ({free_bytes} bytes), below "
-                f"LVP_STORE_MIN_FREE_MB={min_free_mb:g}")
+        return (
+            f"the artifact store has {free_bytes / MIB:.1f} MiB free ({free_bytes} bytes), below "
+            f"LVP_STORE_MIN_FREE_MB={min_free_mb:g}"
+        )
 
     def delete_plan(self, plan_id: str) -> None:
         shutil.rmtree(self.root / check_plan_id(plan_id), ignore_errors=True)

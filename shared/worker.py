@@ -45,14 +45,17 @@ class HeartbeatWorker(SimpleWorker):
 
     def reaping(self) -> Lock:
         """The lock of every cleanup of this worker's queues; it expires by itself should its holder die."""
-        return self.connection.lock(f"lvp:reaping:{','.join(self.queue_names())}", timeout=REAP_LOCK_TIMEOUT_S,
-                                    blocking_timeout=REAP_LOCK_TIMEOUT_S)
+        return self.connection.lock(
+            f"lvp:reaping:{','.join(self.queue_names())}",
+            timeout=REAP_LOCK_TIMEOUT_S,
+            blocking_timeout=REAP_LOCK_TIMEOUT_S,
+        )
 
     def clean_registries(self) -> None:
         """RQ's periodic maintenance, under the reaper's lock."""
         try:
             with self.reaping():
-                super().clean_registries()
+                super().clean_registries()  # type: ignore[no-untyped-call]  # rq leaves it unannotated
         except LockError:  # another cleanup held it all along, or it expired under us: the next round catches up
             log.warning("cleaning the registries of %s skipped: lock not held", self.queue_names())
 

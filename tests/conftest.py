@@ -42,8 +42,13 @@ def redis(redis_url: str) -> Iterator[Redis]:
 
 @pytest.fixture
 def settings(redis: Redis, redis_url: str, tmp_path: Path) -> Settings:
-    return Settings(redis_url=redis_url, store=str(tmp_path / "store"), api_keys=f"{API_KEY},{OTHER_KEY}",
-                    allow_anonymous=False, job_retries=1)
+    return Settings(
+        redis_url=redis_url,
+        store=str(tmp_path / "store"),
+        api_keys=f"{API_KEY},{OTHER_KEY}",
+        allow_anonymous=False,
+        job_retries=1,
+    )
 
 
 class Gateway:
@@ -53,8 +58,9 @@ class Gateway:
         self.port = port or free_port()
         self.wait_for_updates = wait_for_updates
         self._app = create_app(settings)
-        self.server = uvicorn.Server(server_config(self._app, settings, host="127.0.0.1", port=self.port,
-                                                   timeout_graceful_shutdown=1))
+        self.server = uvicorn.Server(
+            server_config(self._app, settings, host="127.0.0.1", port=self.port, timeout_graceful_shutdown=1)
+        )
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     @property
@@ -89,8 +95,12 @@ def api(gateway: Gateway) -> Iterator[httpx.Client]:
 
 
 def settings_env(settings: Settings) -> dict[str, str]:
-    return {"LVP_REDIS_URL": settings.redis_url or "", "LVP_STORE": settings.store,
-            "LVP_API_KEYS": settings.api_keys, "LVP_JOB_RETRIES": str(settings.job_retries)}
+    return {
+        "LVP_REDIS_URL": settings.redis_url or "",
+        "LVP_STORE": settings.store,
+        "LVP_API_KEYS": settings.api_keys,
+        "LVP_JOB_RETRIES": str(settings.job_retries),
+    }
 
 
 def other_db(url: str) -> str:
@@ -108,7 +118,11 @@ def stack(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     url = other_db(redis_url)
     Redis.from_url(url).flushdb()
     folder = tmp_path_factory.mktemp("stack")
-    env = {"LVP_REDIS_URL": url, "LVP_STORE": str(folder / "store"), "LVP_API_KEYS": f"{API_KEY},{OTHER_KEY}",
-           "LVP_JOB_RETRIES": "1"}
+    env = {
+        "LVP_REDIS_URL": url,
+        "LVP_STORE": str(folder / "store"),
+        "LVP_API_KEYS": f"{API_KEY},{OTHER_KEY}",
+        "LVP_JOB_RETRIES": "1",
+    }
     with Stack(env=env, port=free_port(), data=folder) as running:
         yield running

@@ -63,7 +63,7 @@ def pip_installs(command: str) -> set[str]:
         words = shlex.split(part)
         if "pip" not in words or "install" not in words:
             continue
-        args = iter(words[words.index("install") + 1:])
+        args = iter(words[words.index("install") + 1 :])
         for word in args:
             if word in ("-r", "--requirement"):
                 names |= requirement_names(ROOT / next(args))  # WORKDIR /app holds the repo root
@@ -93,8 +93,9 @@ def test_command_is_a_real_entry_point(service: str) -> None:
         assert importlib.util.find_spec(f"{module}.__main__") is not None, f"{service}: {module} has no __main__.py"
     else:
         source = Path(spec.origin).read_text()
-        assert re.search(r"^if __name__ == [\"']__main__[\"']:", source, re.M), \
-            f"{service}: {module} has no `if __name__ == \"__main__\":` block"
+        assert re.search(r"^if __name__ == [\"']__main__[\"']:", source, re.M), (
+            f'{service}: {module} has no `if __name__ == "__main__":` block'
+        )
 
 
 def test_every_lvp_variable_is_a_setting() -> None:

@@ -41,12 +41,16 @@ def wait_idle(redis: Redis, queue_name: str, pid: int, timeout_s: float = 120) -
 
 
 def snapshot(folder: Path) -> dict[str, tuple[int, str]]:
-    return {str(p.relative_to(folder)): (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
-            for p in folder.rglob("*") if p.is_file()}
+    return {
+        str(p.relative_to(folder)): (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+        for p in folder.rglob("*")
+        if p.is_file()
+    }
 
 
-def test_a_stale_attempt_changes_nothing_after_a_newer_one_finished_the_plan(settings: Settings,
-                                                                           tmp_path: Path) -> None:
+def test_a_stale_attempt_changes_nothing_after_a_newer_one_finished_the_plan(
+    settings: Settings, tmp_path: Path
+) -> None:
     env = {**settings_env(settings), "LVP_HEARTBEAT_TTL_S": "3", "LVP_JOB_RETRIES": "2"}
     services = {name: SERVICES[name] for name in ("gateway", "planner", "extractor")}  # robot none: no executor
     with Stack(env=env, port=free_port(), services=services) as stack:

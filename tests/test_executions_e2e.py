@@ -8,9 +8,9 @@ import pytest
 
 from cli.stack import Stack
 from services.executor.model import load_robot
+from shared.schemas.common import Calibration
 from tests.conftest import API_KEY
 from tests.executor.fk_trajectories import joint_path, trajectory_from_poses, wrist_poses_c0
-from shared.schemas.common import Calibration
 
 
 @pytest.fixture
@@ -28,8 +28,10 @@ def reachable_trajectory(robot_name: str) -> tuple[dict, Calibration]:
 
 def test_execution_answers_commands_synchronously(client: httpx.Client) -> None:
     trajectory, calibration = reachable_trajectory("franka_panda")
-    response = client.post("/v1/executions", json={"trajectory": trajectory, "robot": "franka_panda",
-                                                   "calibration": calibration.model_dump()})
+    response = client.post(
+        "/v1/executions",
+        json={"trajectory": trajectory, "robot": "franka_panda", "calibration": calibration.model_dump()},
+    )
     assert response.status_code == 200, response.text
     commands = response.json()
     assert commands["schema"] == "lvp.robot_commands/v1" and commands["robot"] == "franka_panda"
@@ -38,14 +40,17 @@ def test_execution_answers_commands_synchronously(client: httpx.Client) -> None:
     assert all(b > a for a, b in zip(times, times[1:]))
 
 
-@pytest.mark.parametrize("mutate,status", [
-    (lambda body: body.update(robot="r2d2"), 422),
-    (lambda body: body["trajectory"]["frames"][3]["wrist"].update(quaternion_wxyz=[1, 1, 0, 0]), 422),
-    (lambda body: body["trajectory"]["frames"][4].update(t=0.0), 422),
-    (lambda body: body["trajectory"].update(schema="lvp.something_else/v1"), 422),
-    (lambda body: body.update(calibration={"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}), 422),
-    (lambda body: body.update(initial_q=[0.0, 0.1]), 422),
-])
+@pytest.mark.parametrize(
+    "mutate,status",
+    [
+        (lambda body: body.update(robot="r2d2"), 422),
+        (lambda body: body["trajectory"]["frames"][3]["wrist"].update(quaternion_wxyz=[1, 1, 0, 0]), 422),
+        (lambda body: body["trajectory"]["frames"][4].update(t=0.0), 422),
+        (lambda body: body["trajectory"].update(schema="lvp.something_else/v1"), 422),
+        (lambda body: body.update(calibration={"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}), 422),
+        (lambda body: body.update(initial_q=[0.0, 0.1]), 422),
+    ],
+)
 def test_bad_execution_requests_are_4xx_problems(client: httpx.Client, mutate, status: int) -> None:
     trajectory, _ = reachable_trajectory("franka_panda")
     body = {"trajectory": trajectory, "robot": "franka_panda"}

@@ -33,8 +33,13 @@ def test_robot_plan_has_its_replay_and_exports(client: httpx.Client, stack: Stac
     video = probe(client.get(plan["links"]["video"]).content)
     for name, width in (("replay.mp4", video.width), ("replay_sbs.mp4", 2 * video.width)):
         info = probe(client.get(f"/v1/plans/{plan['id']}/artifacts/{name}").content)
-        assert (info.frames, info.width, info.height, info.codec, info.fps) == \
-            (video.frames, width, video.height, "h264", video.fps)
+        assert (info.frames, info.width, info.height, info.codec, info.fps) == (
+            video.frames,
+            width,
+            video.height,
+            "h264",
+            video.fps,
+        )
     commands = client.get(plan["links"]["commands"]).json()
     assert commands["collisions"]["colliding_points"] == 0
 
@@ -49,9 +54,26 @@ def test_robot_plan_has_its_replay_and_exports(client: httpx.Client, stack: Stac
     assert {"/arm_controller/joint_trajectory", "/wrist_pose", "/camera/image/compressed", "/tf"} <= topics
 
     out = tmp_path / "plan.tar"
-    result = subprocess.run([sys.executable, "-m", "cli.main", "export", plan["id"], "--format", "lerobot",
-                             "-o", str(out), "--url", stack.url, "--key", API_KEY],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli.main",
+            "export",
+            plan["id"],
+            "--format",
+            "lerobot",
+            "-o",
+            str(out),
+            "--url",
+            stack.url,
+            "--key",
+            API_KEY,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     with tarfile.open(out) as tar:
         info = json.load(tar.extractfile(f"{plan['id']}/meta/info.json"))  # type: ignore[arg-type]

@@ -28,9 +28,21 @@ K = default_intrinsics(832, 480)
 def demo_video() -> bytes:
     """A 49-frame stub stage, standing in for a human demonstration filmed by hand."""
     image = np.asarray(Image.open(io.BytesIO(scene(832, 480))).convert("RGB"))
-    out = StubBackend().generate(StageInput(stage=1, num_stages=1, instruction="pick", image=image, history=None,
-                                            seed=5, steps=1, text_guidance=0, history_guidance=0,
-                                            intrinsics=Intrinsics(**K)), lambda f: None)
+    out = StubBackend().generate(
+        StageInput(
+            stage=1,
+            num_stages=1,
+            instruction="pick",
+            image=image,
+            history=None,
+            seed=5,
+            steps=1,
+            text_guidance=0,
+            history_guidance=0,
+            intrinsics=Intrinsics(**K),
+        ),
+        lambda f: None,
+    )
     return encode_mp4(out.frames, 16)
 
 
@@ -40,9 +52,14 @@ def client(stack: Stack) -> httpx.Client:
 
 
 def test_extraction_of_a_user_video(client: httpx.Client, demo_video: bytes) -> None:
-    response = client.post("/v1/extractions", files=[("video", ("demo.mp4", demo_video, "video/mp4")),
-                                                     ("intrinsics", (None, json.dumps(K))),
-                                                     ("robot", (None, "g1_inspire"))])
+    response = client.post(
+        "/v1/extractions",
+        files=[
+            ("video", ("demo.mp4", demo_video, "video/mp4")),
+            ("intrinsics", (None, json.dumps(K))),
+            ("robot", (None, "g1_inspire")),
+        ],
+    )
     assert response.status_code == 202, response.text
     extraction_id = response.json()["id"]
     assert response.headers["location"] == f"/v1/extractions/{extraction_id}"
@@ -85,8 +102,12 @@ def test_depth_upload_is_mapped_onto_the_planner_frame(client: httpx.Client) -> 
     depth = np.full((480, 640), 650, np.uint16)
     out = io.BytesIO()
     Image.fromarray(depth).save(out, format="PNG")
-    parts = [("image", ("scene.jpg", scene(640, 480), "image/jpeg")), ("instruction", (None, "pick it up")),
-             ("depth", ("depth.png", out.getvalue(), "image/png")), ("robot", (None, "none"))]
+    parts = [
+        ("image", ("scene.jpg", scene(640, 480), "image/jpeg")),
+        ("instruction", (None, "pick it up")),
+        ("depth", ("depth.png", out.getvalue(), "image/png")),
+        ("robot", (None, "none")),
+    ]
     plan = client.post("/v1/plans", files=parts).json()
     stored = Image.open(io.BytesIO(client.get(f"/v1/plans/{plan['id']}/artifacts/depth.png").content))
     assert stored.size == (832, 480) and np.asarray(stored).min() == 650 == np.asarray(stored).max()
@@ -112,8 +133,11 @@ def test_bad_extraction_uploads_are_4xx(api: httpx.Client, redis: Redis, setting
 def test_depth_of_the_wrong_size_is_422(api: httpx.Client, redis: Redis, settings: Settings) -> None:
     out = io.BytesIO()
     Image.fromarray(np.zeros((10, 10), np.uint16)).save(out, format="PNG")
-    parts = [("image", ("scene.jpg", scene(640, 480), "image/jpeg")), ("instruction", (None, "x")),
-             ("depth", ("depth.png", out.getvalue(), "image/png"))]
+    parts = [
+        ("image", ("scene.jpg", scene(640, 480), "image/jpeg")),
+        ("instruction", (None, "x")),
+        ("depth", ("depth.png", out.getvalue(), "image/png")),
+    ]
     response = api.post("/v1/plans", files=parts)
     assert response.status_code == 422 and "must match its image" in response.json()["detail"]
     assert_nothing_happened(redis, settings)

@@ -18,16 +18,25 @@ def served_with(tmp_path: Path, **env: str) -> str:
     lvp.chmod(0o755)
     (venv / ".installed").touch()  # newer than the requirements: make skips the setup
     clean = {k: v for k, v in os.environ.items() if k not in ("LVP_API_KEYS", "LVP_ALLOW_ANONYMOUS")}
-    done = subprocess.run(["make", "-s", "-C", str(ROOT), "serve", f"VENV={venv}"], env={**clean, **env},
-                          capture_output=True, text=True, timeout=30, check=True)
+    done = subprocess.run(
+        ["make", "-s", "-C", str(ROOT), "serve", f"VENV={venv}"],
+        env={**clean, **env},
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=True,
+    )
     return done.stdout.strip()
 
 
-@pytest.mark.parametrize("env,anonymous", [
-    ({}, "true"),
-    ({"LVP_API_KEYS": "k1,k2"}, "false"),
-    ({"LVP_API_KEYS": "k1", "LVP_ALLOW_ANONYMOUS": "true"}, "true"),
-    ({"LVP_ALLOW_ANONYMOUS": "false"}, "false"),
-])
+@pytest.mark.parametrize(
+    "env,anonymous",
+    [
+        ({}, "true"),
+        ({"LVP_API_KEYS": "k1,k2"}, "false"),
+        ({"LVP_API_KEYS": "k1", "LVP_ALLOW_ANONYMOUS": "true"}, "true"),
+        ({"LVP_ALLOW_ANONYMOUS": "false"}, "false"),
+    ],
+)
 def test_make_serve_is_anonymous_only_without_keys(tmp_path: Path, env: dict[str, str], anonymous: str) -> None:
     assert served_with(tmp_path, **env) == f"anonymous={anonymous} args=serve"

@@ -26,8 +26,13 @@ def submit(client: httpx.Client, instructions: list[str], **fields: str) -> dict
     return response.json()
 
 
-def wait(client: httpx.Client, plan_id: str, until: tuple[str, ...] = ("succeeded", "failed", "canceled"),
-         timeout_s: float = 120, kind: str = "plans") -> dict:
+def wait(
+    client: httpx.Client,
+    plan_id: str,
+    until: tuple[str, ...] = ("succeeded", "failed", "canceled"),
+    timeout_s: float = 120,
+    kind: str = "plans",
+) -> dict:
     deadline = time.monotonic() + timeout_s
     while (plan := client.get(f"/v1/{kind}/{plan_id}").json())["status"] not in until:
         assert time.monotonic() < deadline, f"plan still {plan['status']}: {plan}"
@@ -43,15 +48,27 @@ def test_one_stage_plan_to_downloadable_video(client: httpx.Client) -> None:
     video = client.get(plan["links"]["video"])
     assert video.headers["content-type"] == "video/mp4"
     info = probe(video.content)
-    assert (info.frames, info.width, info.height, info.codec, info.profile, info.pix_fmt) == \
-        (49, 832, 480, "h264", "High", "yuv420p")
+    assert (info.frames, info.width, info.height, info.codec, info.profile, info.pix_fmt) == (
+        49,
+        832,
+        480,
+        "h264",
+        "High",
+        "yuv420p",
+    )
     assert video.content.index(b"moov") < video.content.index(b"mdat"), "not faststart"
     ranged = client.get(plan["links"]["video"], headers={"Range": "bytes=100-199"})
     assert ranged.status_code == 206 and ranged.content == video.content[100:200]
     manifest = client.get(plan["links"]["manifest.json"]).json()
     names = {a["name"] for a in manifest["artifacts"]}
-    assert {"input.png", "video.mp4", "stages/1/video.mp4", "stages/1/stage.json", "stages/1/truth.json",
-            "stages/1/depth.png"} <= names
+    assert {
+        "input.png",
+        "video.mp4",
+        "stages/1/video.mp4",
+        "stages/1/stage.json",
+        "stages/1/truth.json",
+        "stages/1/depth.png",
+    } <= names
     for entry in manifest["artifacts"]:
         data = client.get(f"/v1/plans/{plan['id']}/artifacts/{entry['name']}").content
         assert hashlib.sha256(data).hexdigest() == entry["sha256"] and len(data) == entry["size"]
@@ -68,8 +85,9 @@ def test_three_stage_plan_extends_from_history(client: httpx.Client) -> None:
     assert plan["status"] == "succeeded", plan
     frames = decode_frames(client.get(plan["links"]["video"]).content)
     assert len(frames) == 49 + 2 * (49 - h)
-    stages = [decode_frames(client.get(f"/v1/plans/{plan['id']}/artifacts/stages/{k}/video.mp4").content)
-              for k in (1, 2, 3)]
+    stages = [
+        decode_frames(client.get(f"/v1/plans/{plan['id']}/artifacts/stages/{k}/video.mp4").content) for k in (1, 2, 3)
+    ]
     for before, after in zip(stages, stages[1:]):
         difference = np.abs(before[-h:].astype(int) - after[:h].astype(int)).mean()
         assert difference < 3, f"history frames differ by {difference:.1f} levels on average"

@@ -26,8 +26,12 @@ LEFT_BYTES = 64 * 1024
 def small_fs(tmp_path: Path) -> Iterator[Path]:
     mount = tmp_path / "fs"
     mount.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={SIZE_MB}m", "tmpfs", str(mount)],
-                             check=False, capture_output=True, text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={SIZE_MB}m", "tmpfs", str(mount)],
+        check=False,
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here (needs root or CAP_SYS_ADMIN): {mounted.stderr.strip()}")
     try:
@@ -45,17 +49,22 @@ def fill(folder: Path, leave: int) -> None:
 
 
 def test_a_full_store_fails_the_plan_once_and_turns_submissions_away(settings: Settings, small_fs: Path) -> None:
-    settings = settings.model_copy(update={"store": str(small_fs / "artifacts"), "store_min_free_mb": 1,
-                                           "job_retries": 2})
-    with Gateway(settings) as gateway, \
-            httpx.Client(base_url=gateway.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30) as client:
+    settings = settings.model_copy(
+        update={"store": str(small_fs / "artifacts"), "store_min_free_mb": 1, "job_retries": 2}
+    )
+    with (
+        Gateway(settings) as gateway,
+        httpx.Client(base_url=gateway.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30) as client,
+    ):
         plan = submit(client, ["pick up the cup"], robot="none")
         fill(small_fs, leave=LEFT_BYTES)
 
         ready = client.get("/readyz")
         assert ready.status_code == 503 and "the artifact store has 0.1 MiB free" in ready.json()["detail"], ready.text
-        refused = client.post("/v1/plans", files=[("image", ("scene.jpg", scene(), "image/jpeg")),
-                                                  ("instruction", (None, "pick up the cup"))])
+        refused = client.post(
+            "/v1/plans",
+            files=[("image", ("scene.jpg", scene(), "image/jpeg")), ("instruction", (None, "pick up the cup"))],
+        )
         assert refused.status_code == 507, refused.text
         assert refused.json()["type"] == "/problems/insufficient-storage"
         assert "LVP_STORE_MIN_FREE_MB" in refused.json()["detail"]

@@ -51,8 +51,10 @@ class RobotBody:
             for name in ee.finger_joints:
                 q[self.ee_q[name]] = float(end_effector[0]) / 2
             return q
-        angles = {name: inspire_hand.joint_angle(float(c), i) for i, (name, c) in
-                  enumerate(zip(inspire_hand.MOTOR_JOINTS, end_effector))}
+        angles = {
+            name: inspire_hand.joint_angle(float(c), i)
+            for i, (name, c) in enumerate(zip(inspire_hand.MOTOR_JOINTS, end_effector))
+        }
         for joint in inspire_hand.joints("right"):
             if joint.mimic is not None:
                 angles[joint.name] = joint.mimic.multiplier * angles[joint.mimic.joint] + joint.mimic.offset

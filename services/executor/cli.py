@@ -27,8 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--initial-q", nargs="+", metavar="Q", help="current joint positions, rad (space- or comma-separated)"
     )
     parser.add_argument("--min-reached-fraction", type=float, default=0.9)
-    parser.add_argument("--table-height", type=float, help="table plane height in the robot frame, m (default: the "
-                                                           "robot profile's)")
+    parser.add_argument(
+        "--table-height", type=float, help="table plane height in the robot frame, m (default: the robot profile's)"
+    )
     parser.add_argument("-o", "--output", default="-", help="commands.json path ('-': standard output)")
     return parser
 

@@ -2,9 +2,9 @@
 coal), reported per point and in a summary.
 
 Pairs checked: two bodies that can move relative to each other (not on the same joint, not on a joint and its
-parent or its parent's parent, not both part of the fixed rest of the robot), not two fingers of the end effector, not disabled by the
-robot's SRDF, that are apart at the profile's comfortable posture (the
-meshes of some neighbours overlap by construction there), and the table against every moving body. The table is a
+parent or its parent's parent, not both part of the fixed rest of the robot), not two fingers of the end effector,
+not disabled by the robot's SRDF, that are apart at the profile's comfortable posture (the meshes of some
+neighbours overlap by construction there), and the table against every moving body. The table is a
 box whose top face is the table plane, reaching forward from the profile's table front.
 """
 

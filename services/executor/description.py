@@ -13,16 +13,21 @@ from shared.schemas.commands import GripperMapping, InspireMapping, MotorMapping
 
 
 def pose(transform: pin.SE3) -> Pose:
-    return Pose(position=transform.translation.tolist(),
-                quaternion_wxyz=Rotation.from_matrix(transform.rotation).as_quat(scalar_first=True).tolist())
+    return Pose(
+        position=transform.translation.tolist(),
+        quaternion_wxyz=Rotation.from_matrix(transform.rotation).as_quat(scalar_first=True).tolist(),
+    )
 
 
 def _flange(robot: RobotModel) -> tuple[str, pin.SE3]:
     """The last commanded joint's link, and the end-effector frame in it."""
     model = robot.model
     joint = model.getJointId(robot.profile.joint_names[-1])
-    link = next(f.name for f in model.frames
-                if f.type == pin.FrameType.BODY and f.parentJoint == joint and f.placement.isIdentity(1e-12))
+    link = next(
+        f.name
+        for f in model.frames
+        if f.type == pin.FrameType.BODY and f.parentJoint == joint and f.placement.isIdentity(1e-12)
+    )
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     return link, data.oMf[model.getFrameId(link)].inverse() * data.oMf[robot.ee_frame_id]
@@ -33,8 +38,10 @@ def _end_effector(robot: RobotModel) -> GripperMapping | InspireMapping:
     if isinstance(ee, ParallelGripper):
         return GripperMapping(finger_joints=list(ee.finger_joints), max_width=ee.max_width)
     return InspireMapping(
-        motors=[MotorMapping(motor=m, joint=j, lower=lo, upper=hi) for m, j, (lo, hi) in
-                zip(inspire_hand.MOTOR_NAMES, inspire_hand.MOTOR_JOINTS, inspire_hand.MOTOR_RANGES)],
+        motors=[
+            MotorMapping(motor=m, joint=j, lower=lo, upper=hi)
+            for m, j, (lo, hi) in zip(inspire_hand.MOTOR_NAMES, inspire_hand.MOTOR_JOINTS, inspire_hand.MOTOR_RANGES)
+        ],
         command_scale=inspire_hand.COMMAND_SCALE,
     )
 

@@ -22,9 +22,7 @@ def _at(values: np.ndarray, frame_times: np.ndarray, video_time: np.ndarray) -> 
     return np.stack([np.interp(t, frame_times, values[:, c]) for c in range(values.shape[1])], axis=1)
 
 
-def gripper_commands(
-    gripper: ParallelGripper, trajectory: HandTrajectory, video_time: np.ndarray
-) -> GripperCommands:
+def gripper_commands(gripper: ParallelGripper, trajectory: HandTrajectory, video_time: np.ndarray) -> GripperCommands:
     """Gripper width (m) per point, clipped to 0..max_width."""
     frame_times = np.array([f.t for f in trajectory.frames])
     if trajectory.retargeting is None:

@@ -27,7 +27,10 @@ class NotWithinLimits(InvalidInput):
     def __init__(self, joint: str, value: float, lower: float, upper: float) -> None:
         super().__init__(
             f"initial_q for {joint} must be within [{lower:.4f}, {upper:.4f}] rad, got {value:.4f}",
-            joint=joint, value=value, lower=lower, upper=upper,
+            joint=joint,
+            value=value,
+            lower=lower,
+            upper=upper,
         )
 
 

@@ -101,9 +101,7 @@ def _retime(
     robot: RobotModel, aligned: AlignedPath, path: PathSolution, initial_q: np.ndarray | None
 ) -> TimedTrajectory:
     times = np.interp(path.knots, np.arange(len(aligned.times)), aligned.times)  # video time of every configuration
-    return retime(
-        path.path, times, robot.profile.control_hz, robot.max_velocity, robot.max_acceleration, initial_q
-    )
+    return retime(path.path, times, robot.profile.control_hz, robot.max_velocity, robot.max_acceleration, initial_q)
 
 
 def end_effector_array(end_effector: GripperCommands | DexterousCommands) -> np.ndarray:

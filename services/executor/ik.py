@@ -105,8 +105,9 @@ class DampedLeastSquaresIK:
             elif it - progress_it > o.stall_iterations:
                 break
             jac = pin.Jlog6(i_m_d.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
-            lam_eye = (o.damping + o.error_damping * (e[0] ** 2 + e[1] ** 2 + e[2] ** 2 + e[3] ** 2 + e[4] ** 2
-                                                      + e[5] ** 2)) * eye6
+            lam_eye = (
+                o.damping + o.error_damping * (e[0] ** 2 + e[1] ** 2 + e[2] ** 2 + e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
+            ) * eye6
             # Task step J^T A^-1 e plus the posture pull projected on the null space, g (z - J^T A^-1 J z),
             # folded into one solve: J^T A^-1 (e - g J z) + g z.
             if gain:

@@ -6,6 +6,7 @@ fails for too few reached waypoints, so that the report stays downloadable.
 """
 
 from collections.abc import Callable
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -38,7 +39,7 @@ def setup() -> None:
         robot_meshes(name)
 
 
-def execute_plan(plan_id: str, job_name: str) -> dict:
+def execute_plan(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: the executor step of a plan's chain -> commands.json."""
     return run_job(plan_id, job_name, _execute_plan, backend=BACKEND)
 
@@ -46,11 +47,15 @@ def execute_plan(plan_id: str, job_name: str) -> dict:
 def _execute_plan(ctx: JobContext) -> None:
     options = ctx.spec.options
     ctx.progress(0.05)
-    _run_and_store(ctx.store, ctx.plan_id, {"robot": options.robot, "calibration": options.calibration},
-                   lambda data: ctx.put("commands.json", data))
+    _run_and_store(
+        ctx.store,
+        ctx.plan_id,
+        {"robot": options.robot, "calibration": options.calibration},
+        lambda data: ctx.put("commands.json", data),
+    )
 
 
-def execute_candidate(plan_id: str, job_name: str) -> dict:
+def execute_candidate(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: commands for candidate `job.candidate` of stage `job.stage` (executor-<k>-<i>). Nothing to do when
     its extraction found no hand; too few reached waypoints keep their commands (the score reads them)."""
     return run_job(plan_id, job_name, _execute_candidate, backend=BACKEND)
@@ -63,8 +68,13 @@ def _execute_candidate(ctx: JobContext) -> None:
         return
     options = ctx.spec.options
     try:
-        _run_and_store(ctx.store, ctx.plan_id, {"robot": options.robot, "calibration": options.calibration},
-                       lambda data: ctx.put(f"{folder}/commands.json", data), folder)
+        _run_and_store(
+            ctx.store,
+            ctx.plan_id,
+            {"robot": options.robot, "calibration": options.calibration},
+            lambda data: ctx.put(f"{folder}/commands.json", data),
+            folder,
+        )
     except ExecutionFailed:
         return
     except StageFailed as error:
@@ -72,15 +82,20 @@ def _execute_candidate(ctx: JobContext) -> None:
         ctx.put(f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())
 
 
-def replay_plan(plan_id: str, job_name: str) -> dict:
+def replay_plan(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: the step after the executor -> replay.mp4 (the robot over the plan) and replay_sbs.mp4."""
     return run_job(plan_id, job_name, _replay_plan, backend=REPLAY_BACKEND)
 
 
 def _replay_plan(ctx: JobContext) -> None:
     plan = PlanData.load(ctx.store, ctx.plan_id)
-    replay, side_by_side = render_replay(plan.frames, plan.frame_times, plan.commands, plan.trajectory.intrinsics,
-                                         on_frame=lambda f: ctx.progress(0.9 * f))
+    replay, side_by_side = render_replay(
+        plan.frames,
+        plan.frame_times,
+        plan.commands,
+        plan.trajectory.intrinsics,
+        on_frame=lambda f: ctx.progress(0.9 * f),
+    )
     ctx.put("replay.mp4", encode_mp4(replay, plan.trajectory.fps))
     ctx.put("replay_sbs.mp4", encode_mp4(side_by_side, plan.trajectory.fps))
 
@@ -89,7 +104,7 @@ EXPORTS = {"mcap": "exports/plan.mcap", "lerobot": "exports/lerobot.tar"}
 """Where each export format is written; exports are derived from the artifacts and not listed in the manifest."""
 
 
-def export_plan(plan_id: str, export_format: str) -> dict:
+def export_plan(plan_id: str, export_format: str) -> dict[str, Any]:
     """RQ job behind GET /v1/plans/{id}/export: write the export to the store; returns {"artifact": name}."""
     store = open_store(get_settings().store)
     record = PlanRecords(current_connection()).get(plan_id)
@@ -103,7 +118,7 @@ def export_plan(plan_id: str, export_format: str) -> dict:
     return {"artifact": EXPORTS[export_format]}
 
 
-def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:
+def execute_for_plan(plan_id: str, name: str, fields: dict[str, Any]) -> dict[str, Any]:
     """RQ job behind POST /v1/plans/{id}/executions: re-plan execution from the plan's trajectory, store it as
     the new artifact `name` (beside the terminal plan's others, which it never changes). Returns
     {"artifact": name} or {"problem": ...}."""
@@ -123,7 +138,7 @@ def execute_for_plan(plan_id: str, name: str, fields: dict) -> dict:
     return {"artifact": name}
 
 
-def execute_document(request: dict) -> dict:
+def execute_document(request: dict[str, Any]) -> dict[str, Any]:
     """RQ job behind POST /v1/executions: returns {"commands": ...} or {"problem": ..., "commands"?: ...}."""
     try:
         commands = execute(_request(request))
@@ -134,11 +149,11 @@ def execute_document(request: dict) -> dict:
     return {"commands": commands.model_dump(mode="json", by_alias=True)}
 
 
-def _problem(error: LVPError) -> dict:
+def _problem(error: LVPError) -> dict[str, Any]:
     return problem_for(error, "/v1/executions").model_dump(exclude_none=True)
 
 
-def _request(fields: dict) -> ExecutionRequest:
+def _request(fields: dict[str, Any]) -> ExecutionRequest:
     try:
         return ExecutionRequest.model_validate(fields)
     except ValidationError as exc:
@@ -146,8 +161,9 @@ def _request(fields: dict) -> ExecutionRequest:
         raise InvalidInput(f"{'.'.join(str(p) for p in first['loc'])}: {first['msg']}") from None
 
 
-def _run_and_store(store: LocalStore, plan_id: str, fields: dict, put: Callable[[bytes], None],
-                   folder: str = "") -> RobotCommands:
+def _run_and_store(
+    store: LocalStore, plan_id: str, fields: dict[str, Any], put: Callable[[bytes], None], folder: str = ""
+) -> RobotCommands:
     """Execute the trajectory in `folder` (the plan's root by default); `put` stores the commands document, also
     that of a failed execution."""
     trajectory = HandTrajectory.model_validate_json(store.get(plan_id, f"{folder}/trajectory.json".lstrip("/")))

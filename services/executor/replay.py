@@ -1,37 +1,38 @@
 """The robot replay: the commanded robot rendered from the plan's camera over the plan's frames.
 
 For every video frame, the commands are interpolated at the frame's time (arm joints and the gripper width or hand
-motors), Pinocchio places the URDF's visual meshes (`services.executor.visual_meshes`) in the robot frame R, and pyrender draws
-them with the camera of the first frame C0: pose from the calibration the executor used (`p_R = M p_C0 + t`, so
-the camera sits at t looking along M's third column), the trajectory's intrinsics. C0 serves every frame: the
-extractor measures camera motion only as a flag and a direction, without a metric path.
+motors), Pinocchio places the URDF's visual meshes (`services.executor.visual_meshes`) in the robot frame R, and
+pyrender draws them with the camera of the first frame C0: pose from the calibration the executor used
+(`p_R = M p_C0 + t`, so the camera sits at t looking along M's third column), the trajectory's intrinsics. C0
+serves every frame: the extractor measures camera motion only as a flag and a direction, without a metric path.
 
 Rendering runs headless on EGL (Mesa's software rasteriser where no GPU is present), with a simple headlight
 shader and no multisampling (see below), so that a frame takes tens of milliseconds on one core.
 """
 
 import os
+from typing import Any
 
 # PyOpenGL picks its platform at import; pyrender imports it. EGL renders without a display.
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from collections.abc import Callable  # noqa: E402  (after the platform is chosen)
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
-import pyrender  # noqa: E402
-import pyrender.renderer  # noqa: E402
-import trimesh  # noqa: E402
-from OpenGL import GL  # noqa: E402
-from pyrender.shader_program import ShaderProgramCache  # noqa: E402
+import numpy as np
+import pinocchio as pin
+import pyrender
+import pyrender.renderer
+import trimesh
+from OpenGL import GL
+from pyrender.shader_program import ShaderProgramCache
 
-from services.executor.body import RobotBody, load_body  # noqa: E402
-from services.executor.exports.plan_data import commanded_at  # noqa: E402
-from services.executor.visual_meshes import robot_meshes  # noqa: E402
-from shared.schemas.commands import RobotCommands  # noqa: E402
-from shared.schemas.common import Intrinsics  # noqa: E402
+from services.executor.body import RobotBody, load_body
+from services.executor.exports.plan_data import commanded_at
+from services.executor.visual_meshes import robot_meshes
+from shared.schemas.commands import RobotCommands
+from shared.schemas.common import Intrinsics
 
 OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """OpenCV camera axes (x right, y down, z forward) to OpenGL's (x right, y up, z backward)."""
@@ -53,8 +54,13 @@ pyrender.renderer.glRenderbufferStorageMultisample = _single_sample
 class _HeadlightShaders(ShaderProgramCache):
     """pyrender's shaders, with HEADLIGHT_SHADER for lit meshes (an absolute path wins in os.path.join)."""
 
-    def get_program(self, vertex_shader: str, fragment_shader: str, geometry_shader: str | None = None,
-                    defines: dict | None = None) -> object:
+    def get_program(
+        self,
+        vertex_shader: str,
+        fragment_shader: str,
+        geometry_shader: str | None = None,
+        defines: dict[str, Any] | None = None,
+    ) -> object:
         if fragment_shader == "mesh.frag":
             fragment_shader = str(HEADLIGHT_SHADER)
         return super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
@@ -85,16 +91,21 @@ class RobotRenderer:
         # Visuals on the fixed rest of the robot (joint 0: a G1's legs, torso, other arm) never move: they become one
         # mesh, placed once, because pyrender's cost per draw call (set from Python) is a frame's largest.
         objects = self.body.visual.geometryObjects
-        fixed = [m.copy().apply_transform(objects[i].placement.homogeneous)
-                 for i, (_, meshes) in enumerate(robot_meshes(self.body.profile.name))
-                 if objects[i].parentJoint == 0 for m in meshes]
+        fixed = [
+            m.copy().apply_transform(objects[i].placement.homogeneous)
+            for i, (_, meshes) in enumerate(robot_meshes(self.body.profile.name))
+            if objects[i].parentJoint == 0
+            for m in meshes
+        ]
         if fixed:
             self.scene.add(pyrender.Mesh.from_trimesh(trimesh.util.concatenate(fixed), smooth=False))
         self.moving = [i for i in range(len(objects)) if objects[i].parentJoint != 0]
         self.names = [objects[i].name for i in self.moving]
         self.nodes: list[list[pyrender.Node]] = [
-            [self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False))
-             for mesh in robot_meshes(self.body.profile.name)[i][1]]
+            [
+                self.scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False))
+                for mesh in robot_meshes(self.body.profile.name)[i][1]
+            ]
             for i in self.moving
         ]
         self._data = self.body.model.createData()
@@ -120,8 +131,12 @@ class RobotRenderer:
     def segment(self, q: np.ndarray, geometry_names: set[str]) -> np.ndarray:
         """Mask (H, W) of the pixels that the named moving visuals cover (the others are not drawn in it)."""
         self.pose(q)
-        colours = {node: (255, 255, 255) for name, nodes in zip(self.names, self.nodes) if name in geometry_names
-                   for node in nodes}
+        colours = {
+            node: (255, 255, 255)
+            for name, nodes in zip(self.names, self.nodes)
+            if name in geometry_names
+            for node in nodes
+        }
         mask, _ = self._renderer.render(self.scene, flags=pyrender.RenderFlags.SEG, seg_node_map=colours)
         return mask[..., 0] > 127
 

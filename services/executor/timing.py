@@ -161,7 +161,7 @@ def retime(
         if attempt >= LOCAL_PASSES:
             path.slow_down(-math.inf, math.inf, 0.9 / float(worst.max()))
             continue
-        for i in np.flatnonzero(worst > 1.0):
+        for i in np.flatnonzero(worst > 1.0).tolist():
             lo, hi = samples[max(i - 1, 0)], samples[min(i + 1, len(samples) - 1)]
             path.slow_down(lo, hi, 0.9 / float(worst[i]))
     else:

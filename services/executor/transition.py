@@ -70,8 +70,16 @@ def follow(
     iterations = 0
     o = solver.options
 
-    def step(a: pin.SE3, qa: np.ndarray, b: pin.SE3, qb: np.ndarray, lo: float, hi: float, depth: int,
-             ends: tuple[float, float]) -> None:
+    def step(
+        a: pin.SE3,
+        qa: np.ndarray,
+        b: pin.SE3,
+        qb: np.ndarray,
+        lo: float,
+        hi: float,
+        depth: int,
+        ends: tuple[float, float],
+    ) -> None:
         nonlocal iterations
         target = interpolate(a, b, 0.5)
         q_mid = 0.5 * (qa + qb)

@@ -75,5 +75,4 @@ def robot_meshes(robot: str) -> tuple[tuple[str, tuple[trimesh.Trimesh, ...]], .
     total = sum(len(m.faces) for _, meshes in loaded for m in meshes)
     ratio = min(1.0, FACE_BUDGET / total)
     # One mesh per object: pyrender's cost per draw call (uniforms set from Python) exceeds its cost per triangle.
-    return tuple((name, (trimesh.util.concatenate([_decimated(m, ratio) for m in meshes]),))
-                 for name, meshes in loaded)
+    return tuple((name, (trimesh.util.concatenate([_decimated(m, ratio) for m in meshes]),)) for name, meshes in loaded)

@@ -75,43 +75,71 @@ def build_trajectory(r: Reconstruction) -> HandTrajectory:
     for i in range(len(r.measured)):
         detected = bool(r.track.detected[i])
         wrist = r.keypoints_c0[i, 0]
-        frames.append(TrajectoryFrame(
-            index=i, t=i / r.fps, detected=detected, interpolated=not bool(r.measured[i]),
-            measured=bool(r.measured[i]),
-            confidence=float(r.track.confidence[i]),
-            keypoints_uv=r.track.uv[i].tolist() if detected else None,
-            keypoints_cam0=r.keypoints_c0[i].tolist(),
-            wrist=WristPose(position=wrist.tolist(), quaternion_wxyz=r.quaternions_wxyz[i].tolist(),
-                            matrix=pose_matrix(rotations[i], wrist).tolist()),
-        ))
+        frames.append(
+            TrajectoryFrame(
+                index=i,
+                t=i / r.fps,
+                detected=detected,
+                interpolated=not bool(r.measured[i]),
+                measured=bool(r.measured[i]),
+                confidence=float(r.track.confidence[i]),
+                keypoints_uv=r.track.uv[i].tolist() if detected else None,
+                keypoints_cam0=r.keypoints_c0[i].tolist(),
+                wrist=WristPose(
+                    position=wrist.tolist(),
+                    quaternion_wxyz=r.quaternions_wxyz[i].tolist(),
+                    matrix=pose_matrix(rotations[i], wrist).tolist(),
+                ),
+            )
+        )
     dex = r.dexterous
     retargeting = Retargeting(
         dexterous=DexterousRetarget(
-            hand="inspire_right" if r.hand == "right" else "inspire_left", joint_names=dex.joint_names,
-            joint_angles=dex.joint_angles.tolist(), motor_names=dex.motor_names,
+            hand="inspire_right" if r.hand == "right" else "inspire_left",
+            joint_names=dex.joint_names,
+            joint_angles=dex.joint_angles.tolist(),
+            motor_names=dex.motor_names,
             motor_commands=dex.motor_commands.tolist(),
             fingertip_direction_error_deg=float(np.median(dex.direction_errors_deg())),
         ),
         gripper=GripperRetarget(
             width=r.gripper.width.tolist(),
             events=[GraspEvent(frame=f, kind=kind) for f, kind in r.gripper.events],
-            grasp_frames=[GraspFrame(frame=g.frame, position=g.position.tolist(),
-                                     quaternion_wxyz=g.quaternion_wxyz().tolist()) for g in r.gripper.grasps],
+            grasp_frames=[
+                GraspFrame(frame=g.frame, position=g.position.tolist(), quaternion_wxyz=g.quaternion_wxyz().tolist())
+                for g in r.gripper.grasps
+            ],
         ),
     )
     camera = CameraMotion(
-        score=r.camera.score, threshold=r.camera.threshold, flagged=r.camera.flagged,
+        score=r.camera.score,
+        threshold=r.camera.threshold,
+        flagged=r.camera.flagged,
         rotations_wxyz=sign_continuous(r.camera.quaternions_wxyz()).tolist(),
         translation_directions=r.camera.translation_directions.tolist(),
         degenerate_frames=r.camera.degenerate_frames,
     )
     fit, depth = r.lifted.fit, r.lifted.depth
-    quality = Quality(detection_rate=float(r.track.detected.mean()), longest_gap=longest_gap(r.track.detected),
-                      mean_jerk=mean_jerk(r.keypoints_c0[:, 0], r.fps), measured_fraction=float(r.measured.mean()),
-                      reprojection_px=float(np.median(fit.residual_px[r.measured])), hand_length_m=fit.hand_length_m,
-                      depth_residual_m=depth.residual_m if depth is not None else None)
+    quality = Quality(
+        detection_rate=float(r.track.detected.mean()),
+        longest_gap=longest_gap(r.track.detected),
+        mean_jerk=mean_jerk(r.keypoints_c0[:, 0], r.fps),
+        measured_fraction=float(r.measured.mean()),
+        reprojection_px=float(np.median(fit.residual_px[r.measured])),
+        hand_length_m=fit.hand_length_m,
+        depth_residual_m=depth.residual_m if depth is not None else None,
+    )
     return HandTrajectory(
-        fps=r.fps, frame_count=len(frames), width=r.width, height=r.height, intrinsics=r.intrinsics,
-        intrinsics_source=r.intrinsics_source, depth_used=r.lifted.depth_used, hand=r.hand, frames=frames,
-        retargeting=retargeting, camera_motion=camera, quality=quality,
+        fps=r.fps,
+        frame_count=len(frames),
+        width=r.width,
+        height=r.height,
+        intrinsics=r.intrinsics,
+        intrinsics_source=r.intrinsics_source,
+        depth_used=r.lifted.depth_used,
+        hand=r.hand,
+        frames=frames,
+        retargeting=retargeting,
+        camera_motion=camera,
+        quality=quality,
     )

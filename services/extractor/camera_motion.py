@@ -96,8 +96,13 @@ def hand_masks(keypoints_uv: np.ndarray, shape: tuple[int, int], scale: float) -
         # The forearm leaves the wrist away from the fingers and runs out of the frame.
         away = last[0] - last[9]
         end = last[0] + away / max(np.linalg.norm(away), 1e-6) * diagonal
-        cv2.line(masks[t], tuple(np.round(last[0]).astype(int)), tuple(np.round(end).astype(int)), 0,
-                 thickness=max(2 * margin, int(0.9 * size)))
+        cv2.line(
+            masks[t],
+            tuple(np.round(last[0]).astype(int)),
+            tuple(np.round(end).astype(int)),
+            0,
+            thickness=max(2 * margin, int(0.9 * size)),
+        )
     return masks
 
 
@@ -107,8 +112,9 @@ def track_background(frames: np.ndarray, keypoints_uv: np.ndarray, fps: float) -
     height, width = frames.shape[1:3]
     scale = ANALYSIS_WIDTH / width
     size = (ANALYSIS_WIDTH, round(height * scale))
-    gray = np.stack([cv2.resize(cv2.cvtColor(f, cv2.COLOR_RGB2GRAY), size, interpolation=cv2.INTER_AREA)
-                     for f in frames])
+    gray = np.stack(
+        [cv2.resize(cv2.cvtColor(f, cv2.COLOR_RGB2GRAY), size, interpolation=cv2.INTER_AREA) for f in frames]
+    )
     masks = hand_masks(keypoints_uv, (size[1], size[0]), scale)
     anchors = np.zeros(len(gray), int)
     empty = (np.empty((0, 2), np.float32), np.empty((0, 2), np.float32))
@@ -154,8 +160,9 @@ def camera_poses(tracks: BackgroundTracks, k: np.ndarray) -> CameraMotionResult:
         # relative is R_{t<-anchor}; the camera-t axes in C0 are R_{0<-anchor} R_{anchor<-t}.
         rotations[t] = anchor_rotation @ relative.T
         directions[t] = anchor_rotation @ direction
-    return CameraMotionResult(rotations, directions, tracks.score, SCORE_THRESHOLD, tracks.score > SCORE_THRESHOLD,
-                              degenerate)
+    return CameraMotionResult(
+        rotations, directions, tracks.score, SCORE_THRESHOLD, tracks.score > SCORE_THRESHOLD, degenerate
+    )
 
 
 def _corners(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -163,21 +170,22 @@ def _corners(gray: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.empty((0, 2), np.float32) if found is None else found.reshape(-1, 2)
 
 
-def _track(previous: np.ndarray, current: np.ndarray, anchor_points: np.ndarray,
-           points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _track(
+    previous: np.ndarray, current: np.ndarray, anchor_points: np.ndarray, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Track `points` from the `previous` frame into the `current` one; keep the pairs (anchor point, new point)
     that pass the forward-backward check (0.5 px)."""
     if len(points) == 0:
         return anchor_points, points
     forward, ok, _ = cv2.calcOpticalFlowPyrLK(previous, current, points, None, winSize=LK_WINDOW, maxLevel=LK_LEVELS)
-    backward, ok_back, _ = cv2.calcOpticalFlowPyrLK(current, previous, forward, None, winSize=LK_WINDOW,
-                                                    maxLevel=LK_LEVELS)
+    backward, ok_back, _ = cv2.calcOpticalFlowPyrLK(
+        current, previous, forward, None, winSize=LK_WINDOW, maxLevel=LK_LEVELS
+    )
     good = (ok.ravel() == 1) & (ok_back.ravel() == 1) & (np.linalg.norm(backward - points, axis=1) < 0.5)
     return anchor_points[good], forward[good]
 
 
-def _relative_pose(points0: np.ndarray, points: np.ndarray,
-                   k: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def _relative_pose(points0: np.ndarray, points: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """R_{t<-anchor} and the unit translation direction of camera t in the anchor's frame (zero if none); None
     when the points do not determine a pose."""
     flow = np.linalg.norm(points - points0, axis=1)

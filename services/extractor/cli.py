@@ -50,11 +50,13 @@ def _summary(doc: HandTrajectory) -> str:
     q, r = doc.quality, doc.retargeting
     assert q is not None and r is not None and doc.camera_motion is not None
     events = ", ".join(f"{e.kind}@{e.frame}" for e in r.gripper.events) or "none"
-    return (f"{doc.frame_count} frames at {doc.fps:g} fps, {doc.hand} hand detected in {q.detection_rate:.0%} "
-            f"(longest gap {q.longest_gap}) and measured in {q.measured_fraction:.0%}, intrinsics "
-            f"{doc.intrinsics_source}, depth "
-            f"{'used' if doc.depth_used else 'not used'}, camera motion {doc.camera_motion.score:.2f}"
-            f"{' (flagged)' if doc.camera_motion.flagged else ''}, grasp events {events}")
+    return (
+        f"{doc.frame_count} frames at {doc.fps:g} fps, {doc.hand} hand detected in {q.detection_rate:.0%} "
+        f"(longest gap {q.longest_gap}) and measured in {q.measured_fraction:.0%}, intrinsics "
+        f"{doc.intrinsics_source}, depth "
+        f"{'used' if doc.depth_used else 'not used'}, camera motion {doc.camera_motion.score:.2f}"
+        f"{' (flagged)' if doc.camera_motion.flagged else ''}, grasp events {events}"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

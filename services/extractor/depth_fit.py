@@ -56,8 +56,9 @@ def fit_depth(keypoints: np.ndarray, hand_length_m: float, depth_m: np.ndarray, 
     seen, model = measured[both], surface[both]
     lower, upper = SCALE_RANGE
     start = float(np.clip(np.median(seen / model), lower + 1e-6, upper - 1e-6))
-    result = least_squares(lambda s: seen - s[0] * model, [start], bounds=([lower], [upper]), loss="soft_l1",
-                           f_scale=ROBUST_SCALE_M)
+    result = least_squares(
+        lambda s: seen - s[0] * model, [start], bounds=([lower], [upper]), loss="soft_l1", f_scale=ROBUST_SCALE_M
+    )
     scale = float(result.x[0])
     residual = seen - scale * model
     inliers = np.abs(residual) <= INLIER_M
@@ -65,8 +66,9 @@ def fit_depth(keypoints: np.ndarray, hand_length_m: float, depth_m: np.ndarray, 
     return DepthFit(scale, rms, int(both.sum()))
 
 
-def _region(keypoints: np.ndarray, radii: np.ndarray, k: np.ndarray,
-            shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+def _region(
+    keypoints: np.ndarray, radii: np.ndarray, k: np.ndarray, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Pixel columns and rows (N,) of the hand's bounding box (its keypoints' projections widened by the thickest
     capsule), every STRIDE_PX, inside the image of `shape` (H, W)."""
     uv = keypoints[:, :2] / keypoints[:, 2:] * np.diag(k)[:2] + k[:2, 2]

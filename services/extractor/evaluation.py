@@ -60,7 +60,8 @@ def trajectory_errors(doc: HandTrajectory, truth: HandTruth) -> TrajectoryErrors
     rotation = Rotation.from_quat(est_q, scalar_first=True).inv() * true_r
     long = np.linalg.norm(true_d, axis=1) >= MIN_PATH_M
     cos = np.einsum("ti,ti->t", est_d[long], true_d[long]) / (
-        np.linalg.norm(est_d[long], axis=1) * np.linalg.norm(true_d[long], axis=1) + 1e-12)
+        np.linalg.norm(est_d[long], axis=1) * np.linalg.norm(true_d[long], axis=1) + 1e-12
+    )
     events, extra = _match_events(doc, truth)
     assert doc.quality is not None
     return TrajectoryErrors(
@@ -68,7 +69,9 @@ def trajectory_errors(doc: HandTrajectory, truth: HandTruth) -> TrajectoryErrors
         displacement_m=np.linalg.norm(est_d - true_d, axis=1),
         rotation_deg=np.degrees(rotation.magnitude()),
         path_direction_deg=np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))),
-        event_frames=events, extra_events=extra, detection_rate=doc.quality.detection_rate,
+        event_frames=events,
+        extra_events=extra,
+        detection_rate=doc.quality.detection_rate,
     )
 
 
@@ -131,8 +134,13 @@ class Figures:
     """Videos the extraction failed on (no hand found): their frames count as neither detected nor measured."""
 
 
-def figures(truths: list[HandTruth], docs: list[HandTrajectory], depth_docs: list[HandTrajectory] | None,
-            retargeter: InspireRetargeter, failed: list[HandTruth] | None = None) -> Figures:
+def figures(
+    truths: list[HandTruth],
+    docs: list[HandTrajectory],
+    depth_docs: list[HandTrajectory] | None,
+    retargeter: InspireRetargeter,
+    failed: list[HandTruth] | None = None,
+) -> Figures:
     """Figures of trajectories `docs` (true intrinsics) and `depth_docs` (with the first frame's depth) of the
     videos whose truths are `truths`, and of the videos whose extraction failed (`failed`, their truths)."""
     errors = [trajectory_errors(doc, truth) for doc, truth in zip(docs, truths)]
@@ -142,15 +150,19 @@ def figures(truths: list[HandTruth], docs: list[HandTrajectory], depth_docs: lis
     measured = np.concatenate([np.array([f.measured for f in d.frames])[v] for d, v in zip(docs, views)] + lost)
     depth = None
     if depth_docs is not None:
-        depth = float(np.median(np.concatenate([trajectory_errors(d, t).position_m
-                                                for d, t in zip(depth_docs, truths)])))
+        depth = float(
+            np.median(np.concatenate([trajectory_errors(d, t).position_m for d, t in zip(depth_docs, truths)]))
+        )
     tips = np.concatenate([fingertip_direction_errors(d, t, retargeter) for d, t in zip(docs, truths)])
     return Figures(
-        detected=float(detected.mean()), measured=float(measured.mean()),
+        detected=float(detected.mean()),
+        measured=float(measured.mean()),
         position_m=float(np.median(np.concatenate([e.position_m for e in errors]))),
         displacement_m=float(np.median(np.concatenate([e.displacement_m for e in errors]))),
         rotation_deg=float(np.median(np.concatenate([e.rotation_deg for e in errors]))),
-        depth_position_m=depth, event_offsets=[o for e in errors for o in e.event_frames],
-        extra_events=sum(e.extra_events for e in errors), fingertip_deg=float(np.median(tips)),
+        depth_position_m=depth,
+        event_offsets=[o for e in errors for o in e.event_frames],
+        extra_events=sum(e.extra_events for e in errors),
+        fingertip_deg=float(np.median(tips)),
         failed_videos=len(failed or []),
     )

@@ -83,8 +83,15 @@ class HandFit:
     def scaled(self, factor: float) -> "HandFit":
         """The same fit for a hand `factor` times as large: every position scales about the camera centre, and
         the image, the angles and the residuals stay as they are."""
-        return HandFit(self.keypoints * factor, self.rotations, self.angles, self.residual, self.residual_px,
-                       self.measured, self.hand_length_m * factor)
+        return HandFit(
+            self.keypoints * factor,
+            self.rotations,
+            self.angles,
+            self.residual,
+            self.residual_px,
+            self.measured,
+            self.hand_length_m * factor,
+        )
 
 
 @dataclass(frozen=True)
@@ -143,9 +150,20 @@ class _Frame:
     def solve(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
         """The solution from x0 (UNKNOWNS,) and its robust cost (what least_squares minimises)."""
         start = np.clip(x0, _LOWER + 1e-9, _UPPER - 1e-9)
-        result = least_squares(self.residuals, start, jac=self.jacobian, bounds=(_LOWER, _UPPER), loss=LOSS,
-                               f_scale=ROBUST_SCALE, x_scale="jac", method="trf", tr_solver="exact", xtol=1e-5,
-                               ftol=1e-5, max_nfev=MAX_EVALUATIONS)
+        result = least_squares(
+            self.residuals,
+            start,
+            jac=self.jacobian,
+            bounds=(_LOWER, _UPPER),
+            loss=LOSS,
+            f_scale=ROBUST_SCALE,
+            x_scale="jac",
+            method="trf",
+            tr_solver="exact",
+            xtol=1e-5,
+            ftol=1e-5,
+            max_nfev=MAX_EVALUATIONS,
+        )
         return result.x, float(result.cost)
 
 
@@ -153,8 +171,14 @@ _LOWER = np.r_[np.full(POSE, -np.inf), skeleton.LOWER]
 _UPPER = np.r_[np.full(POSE, np.inf), skeleton.UPPER]
 
 
-def fit_hand(uv: np.ndarray, world: np.ndarray, detected: np.ndarray, k: np.ndarray,
-             hand_length_m: float = skeleton.HAND_LENGTH_M, left: bool = False) -> HandFit:
+def fit_hand(
+    uv: np.ndarray,
+    world: np.ndarray,
+    detected: np.ndarray,
+    k: np.ndarray,
+    hand_length_m: float = skeleton.HAND_LENGTH_M,
+    left: bool = False,
+) -> HandFit:
     """Fit the hand to a track: keypoints uv (T, 21, 2) in pixels, MediaPipe's world landmarks (T, 21, 3) (only
     their rotation is used, to pick the palm's pose), `detected` (T,) bool, intrinsics k (3, 3)."""
     count = len(detected)
@@ -168,17 +192,23 @@ def fit_hand(uv: np.ndarray, world: np.ndarray, detected: np.ndarray, k: np.ndar
     palm = palm_frame(rest)
     solutions: dict[int, tuple[np.ndarray, float]] = {}
     frames: dict[int, _Frame] = {}
-    for i in np.flatnonzero(detected):
+    for i in np.flatnonzero(detected).tolist():
         starts = _palm_starts(rest, uv[i], world[i], k)
-        frame = _Frame(np.ascontiguousarray(uv[i]), k, hand_length_m, left,
-                       float(_image_length(starts[0][None], k, hand_length_m)[0]))
+        frame = _Frame(
+            np.ascontiguousarray(uv[i]),
+            k,
+            hand_length_m,
+            left,
+            float(_image_length(starts[0][None], k, hand_length_m)[0]),
+        )
         frames[i] = frame
         # Warm start from the previous frame's solution. The first frame of a run, and a frame the warm start fits
         # poorly (the hand turned or moved fast, or the previous frame was wrong), start also from the whole relaxed
         # hand posed rigidly on all 21 keypoints, which one misplaced palm keypoint cannot tilt, and from both of
         # the palm's poses.
-        solutions[i] = _best(frame, [solutions[i - 1][0]] if i - 1 in solutions else [_rigid_start(rest, uv[i], k),
-                                                                                       *starts])
+        solutions[i] = _best(
+            frame, [solutions[i - 1][0]] if i - 1 in solutions else [_rigid_start(rest, uv[i], k), *starts]
+        )
         if frame.relative(solutions[i][0]) > WARM_START_RESIDUAL:
             solutions[i] = _best(frame, [_rigid_start(rest, uv[i], k), *starts], solutions[i])
     for i in sorted(solutions, reverse=True):
@@ -187,8 +217,9 @@ def fit_hand(uv: np.ndarray, world: np.ndarray, detected: np.ndarray, k: np.ndar
     for i, (x, _) in solutions.items():
         points = frames[i].points(x[None])[0]
         out_points[i] = points
-        out_rotations[i] = _midway(Rotation.from_rotvec(x[:3]).as_matrix() @ palm,
-                                   _mediapipe_turn(uv[i], world[i], k) @ palm_frame(world[i]))
+        out_rotations[i] = _midway(
+            Rotation.from_rotvec(x[:3]).as_matrix() @ palm, _mediapipe_turn(uv[i], world[i], k) @ palm_frame(world[i])
+        )
         out_angles[i] = x[POSE:]
         out_rms[i] = frames[i].rms_px(x)
         out_relative[i] = frames[i].relative(x)
@@ -196,8 +227,9 @@ def fit_hand(uv: np.ndarray, world: np.ndarray, detected: np.ndarray, k: np.ndar
     return HandFit(out_points, out_rotations, out_angles, out_relative, out_rms, measured, hand_length_m)
 
 
-def _best(frame: _Frame, starts: list[np.ndarray],
-          incumbent: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, float]:
+def _best(
+    frame: _Frame, starts: list[np.ndarray], incumbent: tuple[np.ndarray, float] | None = None
+) -> tuple[np.ndarray, float]:
     """The lowest-cost solution from `starts`, or `incumbent` (solution, cost) when none beats it."""
     best = incumbent
     for start in starts:

@@ -83,9 +83,33 @@ SKIN_DEPTH_M = np.array([0.020] + [0.014, 0.011, 0.010, 0.009] + [0.011, 0.009, 
 """How far each keypoint's joint centre lies beneath the skin, meters, for the adult hand (HAND_LENGTH_M): half the
 thickness of the wrist (4 cm), the thenar eminence and the thumb, the palm at the knuckles (2.2 cm) and the finger
 segments (1.8 to 1.4 cm); the radii of the hand's surface capsules (BONES)."""
-BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9), (9, 10), (10, 11), (11, 12),
-         (0, 13), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17),
-         (1, 5), (2, 5))
+BONES = (
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (0, 5),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (0, 9),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (0, 13),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (0, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
+    (5, 9),
+    (9, 13),
+    (13, 17),
+    (1, 5),
+    (2, 5),
+)
 """Keypoint pairs whose capsules (radii SKIN_DEPTH_M at the ends) make the hand's surface: every segment, the
 metacarpals and the web between thumb and index."""
 

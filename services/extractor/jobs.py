@@ -9,6 +9,8 @@ A best-of-N stage's candidate is extracted by `extract_candidate` into its own f
 is found does not fail the plan: its `problem.json` says why, and it scores 0.
 """
 
+from typing import Any
+
 from services.extractor.pipeline import Extractor
 from shared.errors import StageFailed
 from shared.jobs import JobContext, problem_for, run_job
@@ -33,7 +35,7 @@ def extractor() -> Extractor:
     return _extractor
 
 
-def extract_plan(plan_id: str, job_name: str) -> dict:
+def extract_plan(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: extract the hand trajectory of plan `plan_id`."""
     return run_job(plan_id, job_name, _extract, backend="mediapipe")
 
@@ -47,12 +49,17 @@ def _extract(ctx: JobContext) -> None:
     ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
     assert doc.quality is not None
     # The job's state carries the quality into the status document once the job succeeds.
-    ctx.state = ctx.state.model_copy(update={"quality": ExtractionQuality(
-        detection_rate=doc.quality.detection_rate, measured_fraction=doc.quality.measured_fraction)})
+    ctx.state = ctx.state.model_copy(
+        update={
+            "quality": ExtractionQuality(
+                detection_rate=doc.quality.detection_rate, measured_fraction=doc.quality.measured_fraction
+            )
+        }
+    )
     ctx.progress(1.0)
 
 
-def extract_candidate(plan_id: str, job_name: str) -> dict:
+def extract_candidate(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: extract candidate `job.candidate` of stage `job.stage` (extractor-<k>-<i>)."""
     return run_job(plan_id, job_name, _extract_candidate, backend="mediapipe")
 
@@ -65,8 +72,14 @@ def _extract_candidate(ctx: JobContext) -> None:
     depth = store.get(spec.id, DEPTH) if ctx.job.stage == 1 and store.exists(spec.id, DEPTH) else None
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     try:
-        doc = extractor().extract(store.get(spec.id, f"{folder}/{VIDEO}"), spec.intrinsics, source, depth,
-                                  spec.options.hand, on_progress=ctx.progress)
+        doc = extractor().extract(
+            store.get(spec.id, f"{folder}/{VIDEO}"),
+            spec.intrinsics,
+            source,
+            depth,
+            spec.options.hand,
+            on_progress=ctx.progress,
+        )
     except StageFailed as error:
         problem = problem_for(error, f"/v1/plans/{spec.id}/artifacts/{folder}/{VIDEO}")
         ctx.put(f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())

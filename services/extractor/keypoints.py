@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mediapipe as mp
 import numpy as np
@@ -98,8 +99,9 @@ class HandKeypointDetector:
         """Create the one-hand landmarker now (worker start), not on the first job."""
         self._landmarker(1)
 
-    def track(self, frames: np.ndarray, fps: float, hand: HandSide,
-              on_frame: Callable[[int], None] | None = None) -> HandTrack:
+    def track(
+        self, frames: np.ndarray, fps: float, hand: HandSide, on_frame: Callable[[int], None] | None = None
+    ) -> HandTrack:
         """Track the `hand` hand through RGB uint8 frames (T, H, W, 3) played at `fps`.
 
         One hand is tracked first, and every detection of it is kept whatever its label. When most of its labels
@@ -114,8 +116,9 @@ class HandKeypointDetector:
             spent += more
         return _track_of(_follow(detections), spent)
 
-    def _run(self, frames: np.ndarray, fps: float, num_hands: int, hand: HandSide,
-             on_frame: Callable[[int], None] | None) -> tuple[list[list[Detection]], float]:
+    def _run(
+        self, frames: np.ndarray, fps: float, num_hands: int, hand: HandSide, on_frame: Callable[[int], None] | None
+    ) -> tuple[list[list[Detection]], float]:
         """Every frame's detections, and the seconds spent inside MediaPipe."""
         landmarker = self._landmarker(num_hands)
         height, width = frames.shape[1:3]
@@ -129,10 +132,18 @@ class HandKeypointDetector:
             tick = time.perf_counter()
             result = landmarker.detect_for_video(image, start + round(i * 1000.0 / fps))
             spent += time.perf_counter() - tick
-            out.append([Detection(np.array([(p.x * width, p.y * height) for p in landmarks]),
-                                  np.array([(p.x, p.y, p.z) for p in world]), _score(categories, hand))
-                        for landmarks, world, categories in zip(result.hand_landmarks, result.hand_world_landmarks,
-                                                                result.handedness)])
+            out.append(
+                [
+                    Detection(
+                        np.array([(p.x * width, p.y * height) for p in landmarks]),
+                        np.array([(p.x, p.y, p.z) for p in world]),
+                        _score(categories, hand),
+                    )
+                    for landmarks, world, categories in zip(
+                        result.hand_landmarks, result.hand_world_landmarks, result.handedness
+                    )
+                ]
+            )
             if on_frame is not None:
                 on_frame(i)
         self._clock_ms = start + round(count * 1000.0 / fps)
@@ -164,7 +175,7 @@ class HandKeypointDetector:
         self._landmarkers.clear()
 
 
-def _score(categories: list, hand: HandSide) -> float:
+def _score(categories: list[Any], hand: HandSide) -> float:
     """MediaPipe's handedness score for the `hand` side, 0..1 (its top category's score, or one less it)."""
     top = categories[0]
     return float(top.score) if LABELS.get(top.category_name) == hand else 1.0 - float(top.score)

@@ -73,8 +73,13 @@ def palm_sizes(points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[..., a, :] - points[..., b, :], axis=-1).mean(axis=-1)
 
 
-def lift(track: HandTrack, k: np.ndarray, hand: HandSide, depth_m: np.ndarray | None = None,
-         config: LiftConfig = LiftConfig()) -> LiftedHand:
+def lift(
+    track: HandTrack,
+    k: np.ndarray,
+    hand: HandSide,
+    depth_m: np.ndarray | None = None,
+    config: LiftConfig = LiftConfig(),
+) -> LiftedHand:
     """Keypoints in the camera frame for a MediaPipe track of the `hand` hand, intrinsics `k` (3x3, pixels of the
     track's frames) and optionally the first frame's depth (H, W) in meters, 0 where unknown."""
     fit = fit_hand(track.uv, track.world, track.detected, k, config.hand_length_m, left=hand == "left")
@@ -90,9 +95,10 @@ def decode_depth_png(data: bytes, shape: tuple[int, int]) -> np.ndarray:
     if image is None:
         raise InvalidInput("the depth map is not a readable PNG")
     if image.dtype != np.uint16 or image.ndim != 2:
-        raise InvalidInput(f"the depth map must be a 16-bit single-channel PNG in millimetres, got {image.dtype} "
-                           f"with {1 if image.ndim == 2 else image.shape[2]} channel(s)")
+        raise InvalidInput(
+            f"the depth map must be a 16-bit single-channel PNG in millimetres, got {image.dtype} "
+            f"with {1 if image.ndim == 2 else image.shape[2]} channel(s)"
+        )
     if image.shape != shape:
-        raise InvalidInput(f"the depth map is {image.shape[1]}x{image.shape[0]} but the video is "
-                           f"{shape[1]}x{shape[0]}")
+        raise InvalidInput(f"the depth map is {image.shape[1]}x{image.shape[0]} but the video is {shape[1]}x{shape[0]}")
     return image.astype(np.float64) / 1000.0

@@ -72,8 +72,10 @@ class Extractor:
     def __init__(self, hand_model: Path | None = None, config: ExtractorConfig = ExtractorConfig()) -> None:
         model = hand_model or get_settings().hand_model
         if not Path(model).is_file():
-            raise FileNotFoundError(f"hand landmarker bundle {model} is missing: run `python -m "
-                                    "services.extractor.hand_model` (make setup) once")
+            raise FileNotFoundError(
+                f"hand landmarker bundle {model} is missing: run `python -m "
+                "services.extractor.hand_model` (make setup) once"
+            )
         self.config = config
         self.detector = HandKeypointDetector(Path(model))
         self.detector.warm_up()
@@ -82,10 +84,17 @@ class Extractor:
     def close(self) -> None:
         self.detector.close()
 
-    def extract(self, video: bytes | np.ndarray, intrinsics: Intrinsics | None = None,
-                intrinsics_source: IntrinsicsSource | None = None, depth_png: bytes | None = None,
-                hand: HandSide = "right", fps: float | None = None, on_progress: ProgressCallback | None = None,
-                grasp_candidates: GraspCandidateSource | None = None) -> HandTrajectory:
+    def extract(
+        self,
+        video: bytes | np.ndarray,
+        intrinsics: Intrinsics | None = None,
+        intrinsics_source: IntrinsicsSource | None = None,
+        depth_png: bytes | None = None,
+        hand: HandSide = "right",
+        fps: float | None = None,
+        on_progress: ProgressCallback | None = None,
+        grasp_candidates: GraspCandidateSource | None = None,
+    ) -> HandTrajectory:
         """Extract the `hand` hand's trajectory from an MP4 (bytes) or RGB uint8 frames (T, H, W, 3).
 
         intrinsics: pinhole intrinsics in pixels of these frames (for a plan: the planner frame's, already mapped
@@ -100,8 +109,9 @@ class Extractor:
         observation = self.observe(frames, fps, hand, on_progress)
         return self.reconstruct(observation, k, source, depth, grasp_candidates)
 
-    def observe(self, frames: np.ndarray, fps: float, hand: HandSide,
-                on_progress: ProgressCallback | None = None) -> Observation:
+    def observe(
+        self, frames: np.ndarray, fps: float, hand: HandSide, on_progress: ProgressCallback | None = None
+    ) -> Observation:
         """Steps 2 and the tracking half of 4: what does not depend on intrinsics or depth."""
         if hand not in ("right", "left"):
             raise InvalidInput(f"hand must be 'right' or 'left', got {hand!r}")
@@ -117,9 +127,14 @@ class Extractor:
         background = camera_motion.track_background(frames, track.uv, fps)
         return Observation(fps, frames.shape[2], frames.shape[1], hand, track, background)
 
-    def reconstruct(self, observation: Observation, k: Intrinsics, intrinsics_source: IntrinsicsSource,
-                    depth_m: np.ndarray | None = None,
-                    grasp_candidates: GraspCandidateSource | None = None) -> HandTrajectory:
+    def reconstruct(
+        self,
+        observation: Observation,
+        k: Intrinsics,
+        intrinsics_source: IntrinsicsSource,
+        depth_m: np.ndarray | None = None,
+        grasp_candidates: GraspCandidateSource | None = None,
+    ) -> HandTrajectory:
         """Steps 3-8 for an observed video with intrinsics `k` (pixels of its frames) and optionally the first
         frame's depth (H, W) in meters."""
         o, track, hand, fps = observation, observation.track, observation.hand, observation.fps
@@ -129,8 +144,11 @@ class Extractor:
         motion = camera_motion.camera_poses(o.background, kmat)
         measured = lifted.measured
         if not measured.any():
-            raise StageFailed(f"the {hand} hand was found in {int(track.detected.sum())} of {count} frames but the "
-                              "hand model explained its keypoints in none of them", frames=count)
+            raise StageFailed(
+                f"the {hand} hand was found in {int(track.detected.sum())} of {count} frames but the "
+                "hand model explained its keypoints in none of them",
+                frames=count,
+            )
         # Camera translation has no scale without per-frame depth: poses are rotated into C0 only.
         keypoints_c0 = np.einsum("tij,tkj->tki", motion.rotations, lifted.keypoints)
         config = self.config.smoothing
@@ -145,13 +163,27 @@ class Extractor:
         dexterous = self.retargeter.retarget(human, orientation.palm_rotations(human))
         speed = np.linalg.norm(np.gradient(keypoints[:, 0], axis=0), axis=1) * fps
         ratio = _image_aperture_ratio(track, measured)
-        gripper = retarget_gripper(keypoints, palm, speed, ratio, lifted.palm_size_m, hand, fps, grasp_candidates,
-                                   measured)
-        return build_trajectory(Reconstruction(
-            fps=fps, width=o.width, height=o.height, intrinsics=k, intrinsics_source=intrinsics_source, hand=hand,
-            track=track, measured=measured, keypoints_c0=keypoints, quaternions_wxyz=quaternions,
-            lifted=lifted, camera=motion, dexterous=dexterous, gripper=gripper,
-        ))
+        gripper = retarget_gripper(
+            keypoints, palm, speed, ratio, lifted.palm_size_m, hand, fps, grasp_candidates, measured
+        )
+        return build_trajectory(
+            Reconstruction(
+                fps=fps,
+                width=o.width,
+                height=o.height,
+                intrinsics=k,
+                intrinsics_source=intrinsics_source,
+                hand=hand,
+                track=track,
+                measured=measured,
+                keypoints_c0=keypoints,
+                quaternions_wxyz=quaternions,
+                lifted=lifted,
+                camera=motion,
+                dexterous=dexterous,
+                gripper=gripper,
+            )
+        )
 
     @staticmethod
     def _decode(video: bytes | np.ndarray, fps: float | None) -> tuple[np.ndarray, float]:
@@ -168,8 +200,9 @@ class Extractor:
         return frames, float(rate)
 
     @staticmethod
-    def _intrinsics(intrinsics: Intrinsics | None, source: IntrinsicsSource | None, width: int,
-                    height: int) -> tuple[Intrinsics, IntrinsicsSource]:
+    def _intrinsics(
+        intrinsics: Intrinsics | None, source: IntrinsicsSource | None, width: int, height: int
+    ) -> tuple[Intrinsics, IntrinsicsSource]:
         if intrinsics is None:
             return Intrinsics(**default_intrinsics(width, height)), "default"
         return intrinsics, source or "request"
@@ -192,9 +225,15 @@ def _mirrored(keypoints: np.ndarray, hand: HandSide) -> np.ndarray:
 _default: Extractor | None = None
 
 
-def extract(video: bytes | np.ndarray, intrinsics: Intrinsics | None = None,
-            intrinsics_source: IntrinsicsSource | None = None, depth_png: bytes | None = None, hand: HandSide = "right", fps: float | None = None,
-            on_progress: ProgressCallback | None = None) -> HandTrajectory:
+def extract(
+    video: bytes | np.ndarray,
+    intrinsics: Intrinsics | None = None,
+    intrinsics_source: IntrinsicsSource | None = None,
+    depth_png: bytes | None = None,
+    hand: HandSide = "right",
+    fps: float | None = None,
+    on_progress: ProgressCallback | None = None,
+) -> HandTrajectory:
     """Extract with a process-wide Extractor built on first use (see Extractor.extract)."""
     global _default
     if _default is None:

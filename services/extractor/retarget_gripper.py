@@ -97,10 +97,17 @@ class GripperResult:
     grasps: list[GraspPose]
 
 
-def retarget_gripper(keypoints: np.ndarray, palm_rotations: np.ndarray, wrist_speed: np.ndarray,
-                     aperture_ratio: np.ndarray, palm_size: float, hand: HandSide, fps: float,
-                     candidates: GraspCandidateSource | None = None,
-                     measured: np.ndarray | None = None) -> GripperResult:
+def retarget_gripper(
+    keypoints: np.ndarray,
+    palm_rotations: np.ndarray,
+    wrist_speed: np.ndarray,
+    aperture_ratio: np.ndarray,
+    palm_size: float,
+    hand: HandSide,
+    fps: float,
+    candidates: GraspCandidateSource | None = None,
+    measured: np.ndarray | None = None,
+) -> GripperResult:
     """Gripper commands for keypoints (T, 21, 3) and palm rotations (T, 3, 3) in C0 (meters), the wrist speed
     (T,) (m/s), the thumb-index aperture over the palm size (T,) and the palm size (m), for a video at `fps`;
     `measured` (T,) marks the frames that were measured rather than filled in (all when None)."""
@@ -114,8 +121,9 @@ def retarget_gripper(keypoints: np.ndarray, palm_rotations: np.ndarray, wrist_sp
     return GripperResult(width, closed, events, grasps)
 
 
-def grasp_events(ratio: np.ndarray, speed: np.ndarray, fps: float, measured: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, list[tuple[int, Literal["close", "open"]]]]:
+def grasp_events(
+    ratio: np.ndarray, speed: np.ndarray, fps: float, measured: np.ndarray | None = None
+) -> tuple[np.ndarray, list[tuple[int, Literal["close", "open"]]]]:
     """Closed state per frame and the close/open events for aperture/palm-size ratios (T,) and wrist speeds (T,)
     (m/s) of a video at `fps`; `measured` (T,) marks the frames whose ratio was measured rather than filled in
     (all when None)."""
@@ -127,10 +135,16 @@ def grasp_events(ratio: np.ndarray, speed: np.ndarray, fps: float, measured: np.
     changes = [0, *(np.flatnonzero(np.diff(state.astype(int))) + 1), len(ratio)]
     shift = HALF_TRANSITION_S * fps
     for previous, t, following in zip(changes, changes[1:], changes[2:]):
-        before = float(np.median(ratio[max(previous, t - LEVEL_FRAMES):t]))
-        after = float(np.median(ratio[t:min(following, t + LEVEL_FRAMES)]))
-        middle = _crossing(ratio, (before, after), max(previous, t - LEVEL_FRAMES), t, 2 * shift,
-                           np.ones(len(ratio), bool) if measured is None else measured)
+        before = float(np.median(ratio[max(previous, t - LEVEL_FRAMES) : t]))
+        after = float(np.median(ratio[t : min(following, t + LEVEL_FRAMES)]))
+        middle = _crossing(
+            ratio,
+            (before, after),
+            max(previous, t - LEVEL_FRAMES),
+            t,
+            2 * shift,
+            np.ones(len(ratio), bool) if measured is None else measured,
+        )
         closing = bool(state[t])
         event = int(np.clip(round(middle + shift if closing else middle - shift), previous, following - 1))
         kind: Literal["close", "open"] = "close" if closing else "open"
@@ -153,8 +167,9 @@ def _hysteresis(share: np.ndarray, speed: np.ndarray) -> np.ndarray:
     return closed
 
 
-def _crossing(ratio: np.ndarray, levels: tuple[float, float], first: int, last: int, duration: float,
-              measured: np.ndarray) -> float:
+def _crossing(
+    ratio: np.ndarray, levels: tuple[float, float], first: int, last: int, duration: float, measured: np.ndarray
+) -> float:
     """Fractional frame in first..last where `ratio` last crosses midway between `levels` (from, to), linear
     between frames; `last` when it does not within that span.
 
@@ -172,7 +187,7 @@ def _crossing(ratio: np.ndarray, levels: tuple[float, float], first: int, last: 
             return t - 1 + (level - a) / (b - a)
         g = int(resumed[0])
         share = float(np.clip((start - ratio[g]) / (start - end), 0.0, 1.0))
-        gap_start = t - 1 - np.flatnonzero(measured[t - 1::-1])[0] if measured[:t].any() else first
+        gap_start = t - 1 - np.flatnonzero(measured[t - 1 :: -1])[0] if measured[:t].any() else first
         return float(np.clip(g - (share - 0.5) * duration, gap_start, g))
     return float(last)
 

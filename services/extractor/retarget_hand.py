@@ -92,7 +92,9 @@ class InspireRetargeter:
         lower = np.array([next(j.lower for j in movable if j.name == m) for m in motors])
         upper = np.array([next(j.upper for j in movable if j.name == m) for m in motors])
         for j, qi in zip(movable, self._q_index):
-            driver, multiplier, offset = (j.mimic.joint, j.mimic.multiplier, j.mimic.offset) if j.mimic else (j.name, 1.0, 0.0)
+            driver, multiplier, offset = (
+                (j.mimic.joint, j.mimic.multiplier, j.mimic.offset) if j.mimic else (j.name, 1.0, 0.0)
+            )
             m = motors.index(driver)
             self._coupling[qi, m] = multiplier
             self._offset[qi] = offset
@@ -150,8 +152,9 @@ class InspireRetargeter:
         commands = np.array([[inspire_hand.motor_command(a, i) for i, a in enumerate(m)] for m in motors])
         return DexterousResult(self.joint_names, joints, list(inspire_hand.MOTOR_NAMES), commands, human, robot)
 
-    def _solve(self, x: np.ndarray, target: np.ndarray, human_pinch: np.ndarray, pinch_scale: float,
-               iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    def _solve(
+        self, x: np.ndarray, target: np.ndarray, human_pinch: np.ndarray, pinch_scale: float, iterations: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Damped Gauss-Newton from motor angles x toward finger directions `target` (5, 3) and the human's
         thumb-to-index tip vector `human_pinch` (3,, meters) scaled to the robot's size, both in the palm frame.
         Returns x and the robot's finger directions there."""
@@ -164,8 +167,13 @@ class InspireRetargeter:
         eye = np.eye(len(x))
         for _ in range(iterations):
             directions, jac_dir, pinch, jac_pinch = self._evaluate(x)
-            r = np.concatenate([(finger_w[:, :, 0] * (directions - target)).ravel(),
-                                pinch_w * (pinch - pinch_scale * human_pinch), smooth_w * (x - start)])
+            r = np.concatenate(
+                [
+                    (finger_w[:, :, 0] * (directions - target)).ravel(),
+                    pinch_w * (pinch - pinch_scale * human_pinch),
+                    smooth_w * (x - start),
+                ]
+            )
             j = np.concatenate([(finger_w * jac_dir).reshape(-1, len(x)), pinch_w * jac_pinch, smooth_w * eye])
             step = -np.linalg.solve(j.T @ j + c.damping * eye, j.T @ r)
             x_new = np.clip(x + step, self.lower, self.upper)
@@ -184,9 +192,12 @@ class InspireRetargeter:
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         ids = self._moving_ids
         position = np.array([self.data.oMf[i].translation for i in ids]) @ self._palm
-        jac = np.einsum("ji,fjk,kl->fil", self._palm,
-                        np.array([pin.getFrameJacobian(self.model, self.data, i, frame)[:3] for i in ids]),
-                        self._coupling)
+        jac = np.einsum(
+            "ji,fjk,kl->fil",
+            self._palm,
+            np.array([pin.getFrameJacobian(self.model, self.data, i, frame)[:3] for i in ids]),
+            self._coupling,
+        )
         # Rows 0-4 are the tips; row 5 is the thumb's base, the only finger base that moves (with thumb yaw).
         bases, jac_bases = self._fixed_bases.copy(), np.zeros((len(FINGERS), 3, len(x)))
         bases[0], jac_bases[0] = position[5], jac[5]

@@ -5,8 +5,8 @@ It never imports torch, MediaPipe or Pinocchio: jobs are enqueued by dotted name
 
 import asyncio
 import logging
-from contextlib import asynccontextmanager
 from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
@@ -15,13 +15,13 @@ from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
 from services.gateway.body_limit import BodyLimit
-from services.gateway.head import HeadAsGet
 from services.gateway.connections import connect_gateway, connect_gateway_async
+from services.gateway.head import HeadAsGet
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
+from services.gateway.routes import executions, exports, extractions, health, plans, viewer
 from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from services.gateway.views import plan_json
-from services.gateway.routes import executions, exports, extractions, health, plans, viewer
 from shared.records import PlanRecords
 from shared.retention import sweep
 from shared.settings import Settings, get_settings
@@ -29,8 +29,11 @@ from shared.store import open_store
 
 log = logging.getLogger("lvp.gateway")
 SWEEP_INTERVAL_S = 3600
-BODY_LIMITS = {("POST", "/v1/plans"): MAX_PLAN_FORM_BYTES, ("POST", "/v1/extractions"): MAX_EXTRACTION_FORM_BYTES,
-               ("POST", "/v1/executions"): executions.MAX_REQUEST_BYTES}
+BODY_LIMITS = {
+    ("POST", "/v1/plans"): MAX_PLAN_FORM_BYTES,
+    ("POST", "/v1/extractions"): MAX_EXTRACTION_FORM_BYTES,
+    ("POST", "/v1/executions"): executions.MAX_REQUEST_BYTES,
+}
 """Routes that take more than body_limit.DEFAULT_LIMIT_BYTES."""
 DESCRIPTION = "Image + instruction -> video plan of a hand doing the task -> hand trajectory -> robot commands."
 
@@ -45,8 +48,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.answers = connect_gateway(settings, command_timeout_s=executions.ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
-        tasks = [asyncio.create_task(_sweep_forever(app, settings)),
-                 asyncio.create_task(app.state.record_cache.listen())]
+        tasks = [
+            asyncio.create_task(_sweep_forever(app, settings)),
+            asyncio.create_task(app.state.record_cache.listen()),
+        ]
         yield
         for task in tasks:
             task.cancel()

@@ -30,8 +30,9 @@ class ArtifactResponse(FileResponse):
         if scope.get(HEAD_KEY):
             scope = {**scope, "method": "HEAD"}
         request = Headers(scope=scope)
-        if (if_none_match := request.get("if-none-match")) is not None and etag_matches(if_none_match,
-                                                                                       self.headers["etag"]):
+        if (if_none_match := request.get("if-none-match")) is not None and etag_matches(
+            if_none_match, self.headers["etag"]
+        ):
             kept = {name: self.headers[name] for name in VALIDATORS if name in self.headers}
             await Response(status_code=304, headers=kept)(scope, receive, send)
             return
@@ -43,15 +44,22 @@ class ArtifactResponse(FileResponse):
                 await self._problem(400, "Bad request", f"Range {ranges!r}: {exc.content}", scope, receive, send)
                 return
             except RangeNotSatisfiable as exc:
-                await self._problem(416, "Range not satisfiable", f"Range {ranges!r} is beyond the "
-                                    f"{exc.max_size}-byte file", scope, receive, send, exc.max_size)
+                await self._problem(
+                    416,
+                    "Range not satisfiable",
+                    f"Range {ranges!r} is beyond the {exc.max_size}-byte file",
+                    scope,
+                    receive,
+                    send,
+                    exc.max_size,
+                )
                 return
         await super().__call__(scope, receive, send)
 
     @staticmethod
-    async def _problem(status: int, title: str, detail: str, scope: Scope, receive: Receive, send: Send,
-                       size: int | None = None) -> None:
+    async def _problem(
+        status: int, title: str, detail: str, scope: Scope, receive: Receive, send: Send, size: int | None = None
+    ) -> None:
         headers = {"Content-Range": f"bytes */{size}"} if size is not None else None
-        problem = Problem(type="/problems/bad-range", title=title, status=status, detail=detail,
-                          instance=scope["path"])
+        problem = Problem(type="/problems/bad-range", title=title, status=status, detail=detail, instance=scope["path"])
         await problem_response(problem, headers)(scope, receive, send)

@@ -26,8 +26,7 @@ class BodyTooLarge(HTTPException):
 class BodyLimit:
     """ASGI middleware: `limits` maps (method, path) to the most body bytes that route accepts."""
 
-    def __init__(self, app: ASGIApp, limits: Mapping[tuple[str, str], int],
-                 default: int = DEFAULT_LIMIT_BYTES) -> None:
+    def __init__(self, app: ASGIApp, limits: Mapping[tuple[str, str], int], default: int = DEFAULT_LIMIT_BYTES) -> None:
         self.app = app
         self.limits = limits
         self.default = default

@@ -36,9 +36,13 @@ def _url(settings: Settings) -> str:
 
 
 def _pool_options(settings: Settings, command_timeout_s: float) -> dict[str, Any]:
-    return {"max_connections": settings.redis_pool_size, "timeout": POOL_WAIT_S,
-            "socket_connect_timeout": CONNECT_TIMEOUT_S, "socket_timeout": command_timeout_s,
-            "health_check_interval": HEALTH_CHECK_S}
+    return {
+        "max_connections": settings.redis_pool_size,
+        "timeout": POOL_WAIT_S,
+        "socket_connect_timeout": CONNECT_TIMEOUT_S,
+        "socket_timeout": command_timeout_s,
+        "health_check_interval": HEALTH_CHECK_S,
+    }
 
 
 def connect_gateway(settings: Settings, command_timeout_s: float = COMMAND_TIMEOUT_S) -> Redis:
@@ -52,6 +56,7 @@ def connect_gateway(settings: Settings, command_timeout_s: float = COMMAND_TIMEO
 def connect_gateway_async(settings: Settings) -> AsyncRedis:
     """The event loop's client: status reads, event streams and the record cache's update subscription."""
     retry = AsyncRetry(ExponentialBackoff(cap=0.2, base=0.05), retries=RETRIES, supported_errors=(ConnectionError,))
-    pool = AsyncBlockingConnectionPool.from_url(_url(settings), retry=retry,
-                                                **_pool_options(settings, COMMAND_TIMEOUT_S))
+    pool = AsyncBlockingConnectionPool.from_url(
+        _url(settings), retry=retry, **_pool_options(settings, COMMAND_TIMEOUT_S)
+    )
     return AsyncRedis(connection_pool=pool)

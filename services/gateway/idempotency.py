@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from redis import Redis
 
 from shared.errors import Conflict, InvalidInput
+from shared.records import text
 
 TTL_S = 86400
 PENDING_TTL_S = 60
@@ -47,7 +48,7 @@ def claim(redis: Redis, owner: str, header: str, mine: str) -> Claim:
         value = redis.get(key)
         if value is None:
             continue  # the other request gave up between our two calls: try to claim again
-        state, theirs, *plan = value.decode().split(" ")
+        state, theirs, *plan = text(value).split(" ")
         if theirs != mine:
             raise InvalidInput("this Idempotency-Key was used with a different payload")
         if state == "done":

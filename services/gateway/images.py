@@ -35,7 +35,7 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
     """PNG bytes of the 832x480 planner frame made from an uploaded PNG, JPEG or WebP, and the transform used."""
     check_size(len(data))
     try:
-        image = Image.open(io.BytesIO(data))
+        image: Image.Image = Image.open(io.BytesIO(data))
     except Image.DecompressionBombError:
         raise PayloadTooLarge(f"image has more than {MAX_PIXELS // 10**6} megapixels") from None
     except (UnidentifiedImageError, OSError, ValueError):
@@ -57,25 +57,38 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         image = image.convert("RGB")
     except (OSError, SyntaxError, ValueError) as exc:
         raise InvalidInput(f"image is truncated or corrupt ({exc})") from None
-    frame = resize_bicubic(image, (offset[0] / scale, offset[1] / scale, (offset[0] + WIDTH) / scale,
-                                   (offset[1] + HEIGHT) / scale), (width, height))
+    frame = resize_bicubic(
+        image,
+        (offset[0] / scale, offset[1] / scale, (offset[0] + WIDTH) / scale, (offset[1] + HEIGHT) / scale),
+        (width, height),
+    )
     out = io.BytesIO()
     frame.save(out, format="PNG", compress_level=1)
-    transform = ImageTransform(original_width=width, original_height=height, width=WIDTH, height=HEIGHT,
-                               scale=scale, offset_x=offset[0], offset_y=offset[1])
+    transform = ImageTransform(
+        original_width=width,
+        original_height=height,
+        width=WIDTH,
+        height=HEIGHT,
+        scale=scale,
+        offset_x=offset[0],
+        offset_y=offset[1],
+    )
     return out.getvalue(), transform
 
 
-def resize_bicubic(image: Image.Image, box: tuple[float, float, float, float],
-                   original: tuple[int, int]) -> Image.Image:
+def resize_bicubic(
+    image: Image.Image, box: tuple[float, float, float, float], original: tuple[int, int]
+) -> Image.Image:
     """The planner frame cut from `box` (pixels of the `original` width x height; `image` may be a JPEG decoded
     at a reduced scale) with bicubic interpolation on float pixels, rounded to 8 bits once: as the reference
     resizes its frames (torchvision's antialiased bicubic on float tensors, which Pillow's float-mode resampling
     matches to 1e-4 of the pixel range)."""
     fx, fy = image.width / original[0], image.height / original[1]
     scaled = (box[0] * fx, box[1] * fy, box[2] * fx, box[3] * fy)
-    bands = [np.asarray(band.convert("F").resize((WIDTH, HEIGHT), Image.Resampling.BICUBIC, box=scaled))
-             for band in image.split()]
+    bands = [
+        np.asarray(band.convert("F").resize((WIDTH, HEIGHT), Image.Resampling.BICUBIC, box=scaled))
+        for band in image.split()
+    ]
     return Image.fromarray(np.clip(np.round(np.stack(bands, axis=-1)), 0, 255).astype(np.uint8))
 
 
@@ -83,20 +96,20 @@ def depth_png(data: bytes, size: tuple[int, int], transform: ImageTransform | No
     """A user's depth map (16-bit PNG, millimetres, `size` = width x height of the image or video it belongs to),
     mapped onto the planner frame through `transform` when given, as a 16-bit PNG."""
     try:
-        depth = Image.open(io.BytesIO(data))
+        depth: Image.Image = Image.open(io.BytesIO(data))
         if depth.format != "PNG" or depth.mode not in ("I;16", "I;16B", "I"):
             raise InvalidInput(f"depth must be a 16-bit PNG in millimetres, got {depth.format} mode {depth.mode}")
         depth.load()
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombError):
         raise InvalidInput("depth is not a readable 16-bit PNG") from None
     if depth.size != size:
-        raise InvalidInput(f"depth is {depth.size[0]}x{depth.size[1]} but must match its image, "
-                           f"{size[0]}x{size[1]}")
+        raise InvalidInput(f"depth is {depth.size[0]}x{depth.size[1]} but must match its image, {size[0]}x{size[1]}")
     if transform is not None:
         scaled = (math.ceil(size[0] * transform.scale), math.ceil(size[1] * transform.scale))
         left, top = int(transform.offset_x), int(transform.offset_y)
         depth = depth.resize(scaled, Image.Resampling.NEAREST).crop(
-            (left, top, left + transform.width, top + transform.height))
+            (left, top, left + transform.width, top + transform.height)
+        )
     out = io.BytesIO()
     depth.save(out, format="PNG")
     return out.getvalue()

@@ -1,6 +1,8 @@
 """Request bodies that the routes parse themselves (to answer every malformed upload with a problem detail),
 declared here so that the OpenAPI document still describes them."""
 
+from typing import Any
+
 from shared.schemas.plan import PlanRequest
 
 _OPTION_FIELDS = {
@@ -13,16 +15,25 @@ _OPTION_FIELDS = {
     "intrinsics": {"type": "string", "description": 'JSON: {"fx": .., "fy": .., "cx": .., "cy": ..} (pixels)'},
     "calibration": {"type": "string", "description": 'JSON: {"rotation": [[..],[..],[..]], "translation": [..]}'},
     "hand": {"type": "string", "enum": ["right", "left"], "default": "right"},
-    "samples": {"type": "integer", "minimum": 1, "maximum": 8, "default": 1,
-                "description": "Candidates per stage (best-of-N), each scored; the best continues the plan."},
+    "samples": {
+        "type": "integer",
+        "minimum": 1,
+        "maximum": 8,
+        "default": 1,
+        "description": "Candidates per stage (best-of-N), each scored; the best continues the plan.",
+    },
 }
-_DEPTH = {"type": "string", "format": "binary",
-          "description": "Optional first-frame depth: 16-bit PNG in millimetres, the size of the image/video."}
+_DEPTH = {
+    "type": "string",
+    "format": "binary",
+    "description": "Optional first-frame depth: 16-bit PNG in millimetres, the size of the image/video.",
+}
 
 EXTRA_SCHEMAS = (PlanRequest,)
 """Models referenced only from hand-declared bodies; app.py adds them to the document's components."""
 
-def _body(required: list[str], properties: dict, **other_content: dict) -> dict:
+
+def _body(required: list[str], properties: dict[str, Any], **other_content: dict[str, Any]) -> dict[str, Any]:
     """An `openapi_extra` request body: a multipart/form-data form, plus other media types."""
     form = {"schema": {"type": "object", "required": required, "properties": properties}}
     return {"requestBody": {"required": True, "content": {"multipart/form-data": form, **other_content}}}
@@ -31,11 +42,18 @@ def _body(required: list[str], properties: dict, **other_content: dict) -> dict:
 PLAN_REQUEST_BODY = _body(
     ["image", "instruction"],
     {
-        "image": {"type": "string", "format": "binary",
-                  "description": "PNG, JPEG or WebP; at most 20 MiB and 40 megapixels"},
-        "instruction": {"type": "array", "minItems": 1, "maxItems": 8,
-                        "items": {"type": "string", "minLength": 1, "maxLength": 1000},
-                        "description": "One per stage, in stage order (repeat the field)."},
+        "image": {
+            "type": "string",
+            "format": "binary",
+            "description": "PNG, JPEG or WebP; at most 20 MiB and 40 megapixels",
+        },
+        "instruction": {
+            "type": "array",
+            "minItems": 1,
+            "maxItems": 8,
+            "items": {"type": "string", "minLength": 1, "maxLength": 1000},
+            "description": "One per stage, in stage order (repeat the field).",
+        },
         "depth": _DEPTH,
         **_OPTION_FIELDS,
     },
@@ -45,8 +63,11 @@ PLAN_REQUEST_BODY = _body(
 EXTRACTION_REQUEST_BODY = _body(
     ["video"],
     {
-        "video": {"type": "string", "format": "binary",
-                  "description": "MP4 or MOV; at most 200 MiB, 2000 frames, 3840 pixels a side"},
+        "video": {
+            "type": "string",
+            "format": "binary",
+            "description": "MP4 or MOV; at most 200 MiB, 2000 frames, 3840 pixels a side",
+        },
         "depth": _DEPTH,
         **{k: _OPTION_FIELDS[k] for k in ("robot", "intrinsics", "calibration", "hand")},
     },

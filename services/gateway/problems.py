@@ -3,10 +3,10 @@
 import logging
 
 from fastapi import FastAPI, Request
-from redis.exceptions import ConnectionError as RedisConnectionError
-from redis.exceptions import TimeoutError as RedisTimeoutError
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from redis.exceptions import ConnectionError as RedisConnectionError
+from redis.exceptions import TimeoutError as RedisTimeoutError
 from starlette.exceptions import HTTPException
 
 from services.gateway.body_limit import BodyTooLarge
@@ -18,8 +18,9 @@ PROBLEM_JSON = "application/problem+json"
 
 
 def problem_response(problem: Problem, headers: dict[str, str] | None = None) -> JSONResponse:
-    return JSONResponse(problem.model_dump(exclude_none=True), status_code=problem.status,
-                        media_type=PROBLEM_JSON, headers=headers)
+    return JSONResponse(
+        problem.model_dump(exclude_none=True), status_code=problem.status, media_type=PROBLEM_JSON, headers=headers
+    )
 
 
 def _lvp_error(request: Request, exc: LVPError) -> JSONResponse:
@@ -28,17 +29,25 @@ def _lvp_error(request: Request, exc: LVPError) -> JSONResponse:
     if exc.status == 401:
         headers = {**(headers or {}), "WWW-Authenticate": "Bearer"}
     return problem_response(
-        Problem(type=f"/problems/{exc.slug}", title=exc.title, status=exc.status, detail=exc.detail,
-                instance=request.url.path, errors=errors if isinstance(errors, list) else None,
-                report=report if isinstance(report, dict) else None),
+        Problem(
+            type=f"/problems/{exc.slug}",
+            title=exc.title,
+            status=exc.status,
+            detail=exc.detail,
+            instance=request.url.path,
+            errors=errors if isinstance(errors, list) else None,
+            report=report if isinstance(report, dict) else None,
+        ),
         headers,
     )
 
 
 def _http_error(request: Request, exc: HTTPException) -> JSONResponse:
     title = {404: "Not found", 405: "Method not allowed"}.get(exc.status_code, "HTTP error")
-    return problem_response(Problem(title=title, status=exc.status_code, detail=str(exc.detail),
-                                    instance=request.url.path), getattr(exc, "headers", None))
+    return problem_response(
+        Problem(title=title, status=exc.status_code, detail=str(exc.detail), instance=request.url.path),
+        getattr(exc, "headers", None),
+    )
 
 
 def _body_too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
@@ -47,22 +56,43 @@ def _body_too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
 
 def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = [{"field": ".".join(str(p) for p in e["loc"]), "message": e["msg"]} for e in exc.errors()]
-    return problem_response(Problem(type="/problems/invalid-input", title="Invalid input", status=422,
-                                    detail=errors[0]["message"] if errors else "invalid request",
-                                    instance=request.url.path, errors=errors))
+    return problem_response(
+        Problem(
+            type="/problems/invalid-input",
+            title="Invalid input",
+            status=422,
+            detail=errors[0]["message"] if errors else "invalid request",
+            instance=request.url.path,
+            errors=errors,
+        )
+    )
 
 
 def _redis_down(request: Request, exc: Exception) -> JSONResponse:
     log.warning("Redis unavailable on %s %s: %s", request.method, request.url.path, exc)
-    return problem_response(Problem(type="/problems/unavailable", title="Service unavailable", status=503,
-                                    detail="the plan database is unreachable; nothing was changed, try again",
-                                    instance=request.url.path), {"Retry-After": "5"})
+    return problem_response(
+        Problem(
+            type="/problems/unavailable",
+            title="Service unavailable",
+            status=503,
+            detail="the plan database is unreachable; nothing was changed, try again",
+            instance=request.url.path,
+        ),
+        {"Retry-After": "5"},
+    )
 
 
 def _unexpected(request: Request, exc: Exception) -> JSONResponse:
     log.exception("unhandled error on %s %s", request.method, request.url.path)
-    return problem_response(Problem(type="/problems/internal", title="Internal error", status=500,
-                                    detail="the server failed; the error was logged", instance=request.url.path))
+    return problem_response(
+        Problem(
+            type="/problems/internal",
+            title="Internal error",
+            status=500,
+            detail="the server failed; the error was logged",
+            instance=request.url.path,
+        )
+    )
 
 
 def install(app: FastAPI) -> None:

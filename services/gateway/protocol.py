@@ -56,8 +56,12 @@ class GuardedProtocol(HttpToolsProtocol):
         self._window_bytes = 0
         self._window_paused = False
         if len(self.connections) > self.limits.max_connections:
-            self._refuse(Overloaded(f"the gateway holds {self.limits.max_connections} connections; try again",
-                                    retry_after=REFUSED_RETRY_AFTER_S))
+            self._refuse(
+                Overloaded(
+                    f"the gateway holds {self.limits.max_connections} connections; try again",
+                    retry_after=REFUSED_RETRY_AFTER_S,
+                )
+            )
             return
         self._arm(self._headers_late)
 
@@ -117,8 +121,11 @@ class GuardedProtocol(HttpToolsProtocol):
         self._timer = None
         if not self._body_pending:
             return
-        waiting = self._window_paused or self.flow.read_paused or (
-            self.cycle is not None and self.cycle.waiting_for_100_continue)
+        waiting = (
+            self._window_paused
+            or self.flow.read_paused
+            or (self.cycle is not None and self.cycle.waiting_for_100_continue)
+        )
         least = self.limits.min_body_rate * self.limits.read_timeout_s
         if waiting or self._window_bytes >= least:
             self._start_window()
@@ -126,17 +133,25 @@ class GuardedProtocol(HttpToolsProtocol):
         if self.cycle is not None and self.cycle.response_started:
             self.transport.close()  # too late for an answer of our own
             return
-        self._refuse(RequestTimeout(
-            f"the request body arrived at {self._window_bytes / self.limits.read_timeout_s:.0f} bytes/s; "
-            f"at least {self.limits.min_body_rate:.0f} bytes/s is needed"))
+        self._refuse(
+            RequestTimeout(
+                f"the request body arrived at {self._window_bytes / self.limits.read_timeout_s:.0f} bytes/s; "
+                f"at least {self.limits.min_body_rate:.0f} bytes/s is needed"
+            )
+        )
 
     def _refuse(self, error: LVPError) -> None:
         """Answer `error` as a problem detail of the protocol's own and close the connection."""
-        problem = Problem(type=f"/problems/{error.slug}", title=error.title, status=error.status,
-                          detail=error.detail).model_dump_json(exclude_none=True).encode()
+        problem = (
+            Problem(type=f"/problems/{error.slug}", title=error.title, status=error.status, detail=error.detail)
+            .model_dump_json(exclude_none=True)
+            .encode()
+        )
         extra = f"retry-after: {error.data['retry_after']}\r\n" if "retry_after" in error.data else ""
-        head = (f"HTTP/1.1 {error.status} {HTTPStatus(error.status).phrase}\r\ncontent-type: {PROBLEM_JSON}\r\n"
-                f"content-length: {len(problem)}\r\nconnection: close\r\n{extra}\r\n")
+        head = (
+            f"HTTP/1.1 {error.status} {HTTPStatus(error.status).phrase}\r\ncontent-type: {PROBLEM_JSON}\r\n"
+            f"content-length: {len(problem)}\r\nconnection: close\r\n{extra}\r\n"
+        )
         self.transport.write(head.encode() + problem)
         self._linger()
 

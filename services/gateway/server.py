@@ -22,9 +22,15 @@ SPARE_DESCRIPTORS = 256
 
 def config(app: FastAPI, settings: Settings, **overrides: object) -> uvicorn.Config:
     options: dict[str, object] = {
-        "host": settings.host, "port": settings.port, "http": guarded_protocol(Limits.of(settings)),
-        "timeout_keep_alive": KEEP_ALIVE_S, "timeout_graceful_shutdown": SHUTDOWN_S, "log_level": "warning",
-        "access_log": False, **overrides}
+        "host": settings.host,
+        "port": settings.port,
+        "http": guarded_protocol(Limits.of(settings)),
+        "timeout_keep_alive": KEEP_ALIVE_S,
+        "timeout_graceful_shutdown": SHUTDOWN_S,
+        "log_level": "warning",
+        "access_log": False,
+        **overrides,
+    }
     return uvicorn.Config(app, **options)  # type: ignore[arg-type]
 
 
@@ -37,8 +43,12 @@ def raise_descriptor_limit(settings: Settings) -> None:
         target = needed if hard == resource.RLIM_INFINITY else min(needed, hard)
         resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
         if target < needed:
-            log.warning("open-file limit %d is below LVP_MAX_CONNECTIONS + %d = %d; lower LVP_MAX_CONNECTIONS",
-                        target, SPARE_DESCRIPTORS, needed)
+            log.warning(
+                "open-file limit %d is below LVP_MAX_CONNECTIONS + %d = %d; lower LVP_MAX_CONNECTIONS",
+                target,
+                SPARE_DESCRIPTORS,
+                needed,
+            )
 
 
 def serve(app: FastAPI, settings: Settings) -> None:

@@ -5,7 +5,7 @@ import binascii
 import json
 import re
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from fastapi import Request
@@ -33,7 +33,7 @@ ROTATION_TOLERANCE = 1e-3
 class FieldErrors(InvalidInput):
     """A validation failure with one entry per offending field."""
 
-    def __init__(self, errors: list[dict]) -> None:
+    def __init__(self, errors: list[dict[str, Any]]) -> None:
         first = errors[0]
         super().__init__(f"{first['field']}: {first['message']}", errors=errors)
 
@@ -56,10 +56,12 @@ class ExtractionSubmission:
 
 
 def field_errors(exc: ValidationError) -> FieldErrors:
-    return FieldErrors([
-        {"field": ".".join(str(p) for p in err["loc"]) or "body", "message": err["msg"]}
-        for err in exc.errors(include_url=False)
-    ])
+    return FieldErrors(
+        [
+            {"field": ".".join(str(p) for p in err["loc"]) or "body", "message": err["msg"]}
+            for err in exc.errors(include_url=False)
+        ]
+    )
 
 
 def _media_type(request: Request) -> str:
@@ -72,11 +74,12 @@ async def read_plan_submission(request: Request) -> Submission:
         form = await _form(request)
         image = await _file(form, "image", MAX_IMAGE_BYTES, required=True)
         depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
-        parsed = _validate(PlanForm, {"instruction": form.getlist("instruction"),
-                                      **_text_fields(form, skip=("image", "depth", "instruction"))})
+        parsed = _validate(
+            PlanForm,
+            {"instruction": form.getlist("instruction"), **_text_fields(form, skip=("image", "depth", "instruction"))},
+        )
         assert image is not None
-        return Submission(image=image, instructions=parsed.instruction, options=_checked(parsed.options()),
-                          depth=depth)
+        return Submission(image=image, instructions=parsed.instruction, options=_checked(parsed.options()), depth=depth)
     if media == "application/json":
         return await _from_json(request)
     raise UnsupportedMedia(f"send multipart/form-data or application/json, not {media or 'no content type'}")
@@ -120,7 +123,7 @@ async def _file(form: FormData, field: str, limit: int, required: bool) -> bytes
 
 def _text_fields(form: FormData, skip: tuple[str, ...]) -> dict[str, object]:
     fields: dict[str, object] = {}
-    for key in form.keys():
+    for key in form:
         if key in skip:
             continue
         values = form.getlist(key)
@@ -133,7 +136,7 @@ def _text_fields(form: FormData, skip: tuple[str, ...]) -> dict[str, object]:
 M = TypeVar("M", bound=BaseModel)
 
 
-def _validate(model: type[M], fields: dict[str, object]) -> M:
+def _validate(model: type[M], fields: object) -> M:
     try:
         return model.model_validate(fields)
     except ValidationError as exc:
@@ -148,9 +151,15 @@ def _checked(options: PlanOptions) -> PlanOptions:
     with np.errstate(all="ignore"):  # entries near 1e308 overflow to inf, which fails the test as it should
         orthonormality, det = float(np.abs(m.T @ m - np.eye(3)).max()), float(np.linalg.det(m))
     if not orthonormality <= ROTATION_TOLERANCE or not abs(det - 1.0) <= ROTATION_TOLERANCE:
-        raise FieldErrors([{"field": "calibration.rotation",
-                            "message": f"must be a rotation matrix (orthonormal, det +1): |M^T M - I| = "
-                                       f"{orthonormality:.3g}, det = {det:.6g}"}])
+        raise FieldErrors(
+            [
+                {
+                    "field": "calibration.rotation",
+                    "message": f"must be a rotation matrix (orthonormal, det +1): |M^T M - I| = "
+                    f"{orthonormality:.3g}, det = {det:.6g}",
+                }
+            ]
+        )
     return options
 
 
@@ -191,8 +200,9 @@ async def _from_json(request: Request) -> Submission:
     except ValueError as exc:
         raise BadRequest(f"body is not valid JSON ({exc})") from None
     parsed = _validate(PlanRequest, payload)
-    return Submission(image=_decode_data_uri(parsed.image), instructions=parsed.instructions(),
-                      options=_checked(parsed.options()))
+    return Submission(
+        image=_decode_data_uri(parsed.image), instructions=parsed.instructions(), options=_checked(parsed.options())
+    )
 
 
 def _decode_data_uri(uri: str) -> bytes:
@@ -200,6 +210,6 @@ def _decode_data_uri(uri: str) -> bytes:
     if not match:
         raise FieldErrors([{"field": "image", "message": "must be a data URI: data:image/png;base64,..."}])
     try:
-        return base64.b64decode(uri[match.end():], validate=True)
+        return base64.b64decode(uri[match.end() :], validate=True)
     except (binascii.Error, ValueError):
         raise FieldErrors([{"field": "image", "message": "the data URI's base64 payload is malformed"}]) from None

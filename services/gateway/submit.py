@@ -19,8 +19,9 @@ from shared.store import LocalStore
 POLL_AFTER_S = "2"
 
 
-def _store_and_enqueue(spec: PlanSpec, inputs: dict[str, bytes], settings: Settings, records: PlanRecords,
-                       store: LocalStore, redis: Redis) -> PlanRecord:
+def _store_and_enqueue(
+    spec: PlanSpec, inputs: dict[str, bytes], settings: Settings, records: PlanRecords, store: LocalStore, redis: Redis
+) -> PlanRecord:
     """Store the inputs, the record and the job chain; on any failure undo all three."""
     if shortage := store.shortage(store.free_bytes(), settings.store_min_free_mb):
         raise InsufficientStorage(f"{shortage}; nothing was stored")
@@ -41,9 +42,18 @@ def _store_and_enqueue(spec: PlanSpec, inputs: dict[str, bytes], settings: Setti
     return record
 
 
-async def accept(request: Request, response: Response, fingerprint: str, build: Callable[[], PlanSpec],
-                 inputs: dict[str, bytes], settings: Settings, records: PlanRecords, store: LocalStore,
-                 redis: Redis, owner: str) -> Plan:
+async def accept(
+    request: Request,
+    response: Response,
+    fingerprint: str,
+    build: Callable[[], PlanSpec],
+    inputs: dict[str, bytes],
+    settings: Settings,
+    records: PlanRecords,
+    store: LocalStore,
+    redis: Redis,
+    owner: str,
+) -> Plan:
     """Create the resource that `build` describes, or return the one an earlier request with the same
     Idempotency-Key created."""
     claim = None
@@ -68,5 +78,3 @@ def _accepted(response: Response, record: PlanRecord) -> Plan:
     response.headers["Location"] = f"/v1/{kind}/{record.spec.id}"
     response.headers["Retry-After"] = POLL_AFTER_S
     return plan_view(record)
-
-

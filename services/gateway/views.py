@@ -8,8 +8,12 @@ from shared.stages import candidate_folder
 
 # Routes that serve well-known artifacts by a short name.
 NAMED_ARTIFACTS = {"video.mp4": "video", "trajectory.json": "trajectory", "commands.json": "commands"}
-CANDIDATE_ARTIFACTS = {"video.mp4": "video", "trajectory.json": "trajectory", "commands.json": "commands",
-                       "score.json": "score"}
+CANDIDATE_ARTIFACTS = {
+    "video.mp4": "video",
+    "trajectory.json": "trajectory",
+    "commands.json": "commands",
+    "score.json": "score",
+}
 
 
 def _seconds(start: datetime | None, end: datetime | None) -> float | None:
@@ -31,7 +35,7 @@ def _combined(states: list[JobState]) -> Status:
     statuses = {s.status for s in states}
     for status in ("failed", "canceled", "running"):
         if status in statuses:
-            return status  # type: ignore[return-value]
+            return status
     if statuses == {"succeeded"}:
         return "succeeded"
     return "running" if "succeeded" in statuses else "queued"
@@ -51,8 +55,11 @@ def _candidates(record: PlanRecord, root: str) -> list[StageCandidates]:
         for i in range(1, spec.options.samples + 1):
             folder = candidate_folder(k, i)
             states = [jobs[name] for name in (f"extractor-{k}-{i}", f"executor-{k}-{i}") if name in jobs]
-            links = {short: f"{root}/artifacts/{folder}/{name}" for name, short in CANDIDATE_ARTIFACTS.items()
-                     if f"{folder}/{name}" in artifacts}
+            links = {
+                short: f"{root}/artifacts/{folder}/{name}"
+                for name, short in CANDIDATE_ARTIFACTS.items()
+                if f"{folder}/{name}" in artifacts
+            }
             views.append(CandidateView(candidate=i, status=_combined(states), score=scores.get(i), links=links))
         chosen = next((score.candidate for score in scores.values() if score.chosen), None)
         stages.append(StageCandidates(stage=k, chosen=chosen, candidates=views))

@@ -6,13 +6,20 @@ Stage k > 1 continues from stage k - 1's lossless `history.safetensors` and its 
 """
 
 import time
+from typing import Any
 
 import cv2
 import numpy as np
 
 from services.planner.backends import load_backend
 from services.planner.backends.base import (
-    FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, StageInput, StageOutput,
+    FPS,
+    FRAMES_PER_STAGE,
+    HEIGHT,
+    WIDTH,
+    PlannerBackend,
+    StageInput,
+    StageOutput,
 )
 from services.planner.history import history_bytes, load_history
 from services.planner.seeds import stage_seed
@@ -41,7 +48,7 @@ def backend() -> PlannerBackend:
     return _backend
 
 
-def run_stage(plan_id: str, job_name: str) -> dict:
+def run_stage(plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: planner stage `job_name` (planner-<k>) of plan `plan_id`."""
     return run_job(plan_id, job_name, _generate_stage, backend=backend().name)
 
@@ -50,8 +57,10 @@ def _generate_stage(ctx: JobContext) -> None:
     spec, store, k = ctx.spec, ctx.store, ctx.job.stage
     assert k is not None
     options = spec.options
-    image = cv2.cvtColor(cv2.imdecode(np.frombuffer(store.get(spec.id, "input.png"), np.uint8), cv2.IMREAD_COLOR),
-                         cv2.COLOR_BGR2RGB)
+    decoded = cv2.imdecode(np.frombuffer(store.get(spec.id, "input.png"), np.uint8), cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise StageFailed(f"plan {spec.id}'s input.png cannot be decoded")
+    image = cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)
     history, previous_state = None, {}
     if k > 1:
         history = load_history(store.get(spec.id, f"{stage_folder(k - 1)}/{HISTORY}"))
@@ -61,9 +70,16 @@ def _generate_stage(ctx: JobContext) -> None:
     started = time.monotonic()
     outputs = backend().generate_candidates(
         StageInput(
-            stage=k, num_stages=len(spec.instructions), instruction=spec.instructions[k - 1], image=image,
-            history=history, seed=seeds[0], steps=options.steps, text_guidance=options.text_guidance,
-            history_guidance=options.history_guidance, previous_state=previous_state,
+            stage=k,
+            num_stages=len(spec.instructions),
+            instruction=spec.instructions[k - 1],
+            image=image,
+            history=history,
+            seed=seeds[0],
+            steps=options.steps,
+            text_guidance=options.text_guidance,
+            history_guidance=options.history_guidance,
+            previous_state=previous_state,
             intrinsics=spec.intrinsics or Intrinsics(**default_intrinsics(WIDTH, HEIGHT)),
             keep_frames=options.history_frames,
         ),
@@ -80,10 +96,11 @@ def _generate_stage(ctx: JobContext) -> None:
         write_plan_video(store, spec.id, options.history_frames, k, FPS, ctx.put)
 
 
-def _write_output(ctx: JobContext, folder: str, out: StageOutput, seed: int, duration_s: float,
-                  candidate: int | None) -> None:
+def _write_output(
+    ctx: JobContext, folder: str, out: StageOutput, seed: int, duration_s: float, candidate: int | None
+) -> None:
     """One stage output's video, lossless history, backend artifacts and stage.json under `folder`."""
-    spec, store, k, options = ctx.spec, ctx.store, ctx.job.stage, ctx.spec.options
+    spec, k, options = ctx.spec, ctx.job.stage, ctx.spec.options
     assert k is not None
     if out.frames.shape != (FRAMES_PER_STAGE, HEIGHT, WIDTH, 3):
         raise StageFailed(f"backend {backend().name} returned frames of shape {out.frames.shape}")
@@ -95,10 +112,22 @@ def _write_output(ctx: JobContext, folder: str, out: StageOutput, seed: int, dur
     ctx.put(f"{folder}/{HISTORY}", history_bytes(out.tail))
     h = options.history_frames if k > 1 else 0
     info = StageInfo(
-        plan_id=spec.id, stage=k, instruction=spec.instructions[k - 1], backend=backend().name,
-        seed=seed, steps=options.steps, text_guidance=options.text_guidance,
-        history_guidance=options.history_guidance, history_frames=h, frames=len(out.frames), fps=FPS,
-        width=WIDTH, height=HEIGHT, first_frame=0 if k == 1 else FRAMES_PER_STAGE + (k - 2) * (FRAMES_PER_STAGE - h),
-        duration_s=duration_s, backend_state=out.state, candidate=candidate,
+        plan_id=spec.id,
+        stage=k,
+        instruction=spec.instructions[k - 1],
+        backend=backend().name,
+        seed=seed,
+        steps=options.steps,
+        text_guidance=options.text_guidance,
+        history_guidance=options.history_guidance,
+        history_frames=h,
+        frames=len(out.frames),
+        fps=FPS,
+        width=WIDTH,
+        height=HEIGHT,
+        first_frame=0 if k == 1 else FRAMES_PER_STAGE + (k - 2) * (FRAMES_PER_STAGE - h),
+        duration_s=duration_s,
+        backend_state=out.state,
+        candidate=candidate,
     )
     ctx.put(f"{folder}/{STAGE_JSON}", info.model_dump_json(by_alias=True, indent=2).encode())

@@ -82,36 +82,132 @@ FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET = 1.06399, -0.04545
 
 RIGHT_JOINTS: tuple[Joint, ...] = (
     Joint("base_joint", "base", "hand_base_link", (0.0, 0.0, 0.0), (-1.57079, 0.0, 3.14159)),
-    Joint("thumb_proximal_yaw_joint", "hand_base_link", "thumb_proximal_base",
-          (-0.01696, -0.0691, -0.02045), (1.5708, -1.5708, 0.0), (0.0, 0.0, -1.0), 0.0, 1.308),
-    Joint("thumb_proximal_pitch_joint", "thumb_proximal_base", "thumb_proximal",
-          (-0.0088099, 0.010892, -0.00925), (1.5708, 0.0, 2.8587), (0.0, 0.0, 1.0), 0.0, 0.6),
-    Joint("thumb_intermediate_joint", "thumb_proximal", "thumb_intermediate",
-          (0.04407, 0.034553, -0.0008), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 0.8,
-          Mimic("thumb_proximal_pitch_joint", 1.334, 0.0)),
-    Joint("thumb_distal_joint", "thumb_intermediate", "thumb_distal",
-          (0.020248, 0.010156, -0.0012), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 0.4,
-          Mimic("thumb_proximal_pitch_joint", 0.667, 0.0)),
-    Joint("index_proximal_joint", "hand_base_link", "index_proximal",
-          (0.00028533, -0.13653, -0.032268), (-3.1067, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 1.47),
-    Joint("index_intermediate_joint", "index_proximal", "index_intermediate",
-          (-0.0026138, 0.032026, -0.001), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), -0.04545, 1.56,
-          Mimic("index_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET)),
-    Joint("middle_proximal_joint", "hand_base_link", "middle_proximal",
-          (0.00028533, -0.1371, -0.01295), (-3.1416, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 1.47),
-    Joint("middle_intermediate_joint", "middle_proximal", "middle_intermediate",
-          (-0.0024229, 0.032041, -0.001), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), -0.04545, 1.56,
-          Mimic("middle_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET)),
-    Joint("ring_proximal_joint", "hand_base_link", "ring_proximal",
-          (0.00028533, -0.13691, 0.0062872), (3.0892, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 1.47),
-    Joint("ring_intermediate_joint", "ring_proximal", "ring_intermediate",
-          (-0.0024229, 0.032041, -0.001), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), -0.04545, 1.56,
-          Mimic("ring_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET)),
-    Joint("pinky_proximal_joint", "hand_base_link", "pinky_proximal",
-          (0.00028533, -0.13571, 0.025488), (3.0369, 0.0, 0.0), (0.0, 0.0, 1.0), 0.0, 1.47),
-    Joint("pinky_intermediate_joint", "pinky_proximal", "pinky_intermediate",
-          (-0.0024229, 0.032041, -0.001), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), -0.04545, 1.56,
-          Mimic("pinky_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET)),
+    Joint(
+        "thumb_proximal_yaw_joint",
+        "hand_base_link",
+        "thumb_proximal_base",
+        (-0.01696, -0.0691, -0.02045),
+        (1.5708, -1.5708, 0.0),
+        (0.0, 0.0, -1.0),
+        0.0,
+        1.308,
+    ),
+    Joint(
+        "thumb_proximal_pitch_joint",
+        "thumb_proximal_base",
+        "thumb_proximal",
+        (-0.0088099, 0.010892, -0.00925),
+        (1.5708, 0.0, 2.8587),
+        (0.0, 0.0, 1.0),
+        0.0,
+        0.6,
+    ),
+    Joint(
+        "thumb_intermediate_joint",
+        "thumb_proximal",
+        "thumb_intermediate",
+        (0.04407, 0.034553, -0.0008),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        0.8,
+        Mimic("thumb_proximal_pitch_joint", 1.334, 0.0),
+    ),
+    Joint(
+        "thumb_distal_joint",
+        "thumb_intermediate",
+        "thumb_distal",
+        (0.020248, 0.010156, -0.0012),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        0.4,
+        Mimic("thumb_proximal_pitch_joint", 0.667, 0.0),
+    ),
+    Joint(
+        "index_proximal_joint",
+        "hand_base_link",
+        "index_proximal",
+        (0.00028533, -0.13653, -0.032268),
+        (-3.1067, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        1.47,
+    ),
+    Joint(
+        "index_intermediate_joint",
+        "index_proximal",
+        "index_intermediate",
+        (-0.0026138, 0.032026, -0.001),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        -0.04545,
+        1.56,
+        Mimic("index_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET),
+    ),
+    Joint(
+        "middle_proximal_joint",
+        "hand_base_link",
+        "middle_proximal",
+        (0.00028533, -0.1371, -0.01295),
+        (-3.1416, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        1.47,
+    ),
+    Joint(
+        "middle_intermediate_joint",
+        "middle_proximal",
+        "middle_intermediate",
+        (-0.0024229, 0.032041, -0.001),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        -0.04545,
+        1.56,
+        Mimic("middle_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET),
+    ),
+    Joint(
+        "ring_proximal_joint",
+        "hand_base_link",
+        "ring_proximal",
+        (0.00028533, -0.13691, 0.0062872),
+        (3.0892, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        1.47,
+    ),
+    Joint(
+        "ring_intermediate_joint",
+        "ring_proximal",
+        "ring_intermediate",
+        (-0.0024229, 0.032041, -0.001),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        -0.04545,
+        1.56,
+        Mimic("ring_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET),
+    ),
+    Joint(
+        "pinky_proximal_joint",
+        "hand_base_link",
+        "pinky_proximal",
+        (0.00028533, -0.13571, 0.025488),
+        (3.0369, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        0.0,
+        1.47,
+    ),
+    Joint(
+        "pinky_intermediate_joint",
+        "pinky_proximal",
+        "pinky_intermediate",
+        (-0.0024229, 0.032041, -0.001),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        -0.04545,
+        1.56,
+        Mimic("pinky_proximal_joint", FINGER_MIMIC_MULTIPLIER, FINGER_MIMIC_OFFSET),
+    ),
     Joint("thumb_tip_joint", "thumb_distal", "thumb_tip", (0.0202, 0.0140, -0.006), (0.0, 0.0, 0.0)),
     Joint("index_tip_joint", "index_intermediate", "index_tip", (-0.0008, 0.045, -0.005), (0.0, 0.0, 0.0)),
     Joint("middle_tip_joint", "middle_intermediate", "middle_tip", (-0.001, 0.048, -0.005), (0.0, 0.0, 0.0)),
@@ -145,7 +241,12 @@ MOTOR_JOINTS = (
 """The joint each motor drives, in motor order."""
 
 MOTOR_RANGES: tuple[tuple[float, float], ...] = (
-    (0.0, 1.7), (0.0, 1.7), (0.0, 1.7), (0.0, 1.7), (0.0, 0.5), (-0.1, 1.3),
+    (0.0, 1.7),
+    (0.0, 1.7),
+    (0.0, 1.7),
+    (0.0, 1.7),
+    (0.0, 0.5),
+    (-0.1, 1.3),
 )
 """Joint range (rad) that a motor's command 1..0 spans, in motor order: fingers 0..1.7, thumb bend 0..0.5,
 thumb rotation -0.1..1.3. These are the actuator's ranges, a little wider than the URDF joint limits."""
@@ -224,10 +325,14 @@ def urdf(side: str = "right", name: str = "inspire_hand_right") -> str:
         out.append(f"    {_origin(j.xyz, j.rpy)}")
         if j.axis is not None:
             out.append(f'    <axis xyz="{_v(j.axis)}"/>')
-            out.append(f'    <limit lower="{j.lower!r}" upper="{j.upper!r}" effort="1.0" velocity="{JOINT_VELOCITY!r}"/>')
+            out.append(
+                f'    <limit lower="{j.lower!r}" upper="{j.upper!r}" effort="1.0" velocity="{JOINT_VELOCITY!r}"/>'
+            )
         if j.mimic is not None:
-            out.append(f'    <mimic joint={quoteattr(j.mimic.joint)} multiplier="{j.mimic.multiplier!r}" '
-                       f'offset="{j.mimic.offset!r}"/>')
+            out.append(
+                f'    <mimic joint={quoteattr(j.mimic.joint)} multiplier="{j.mimic.multiplier!r}" '
+                f'offset="{j.mimic.offset!r}"/>'
+            )
         out.append("  </joint>")
     out.append("</robot>")
     return "\n".join(out) + "\n"

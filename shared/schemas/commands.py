@@ -221,7 +221,9 @@ class RobotCommands(Contract):
     end_effector: EndEffectorCommands
     ik: IKReport
     limits: LimitsReport
-    calibration: Calibration = Field(description="The camera-to-robot transform used: p_R = rotation p_C0 + translation.")
+    calibration: Calibration = Field(
+        description="The camera-to-robot transform used: p_R = rotation p_C0 + translation."
+    )
     calibration_source: Literal["request", "profile"]
     collisions: CollisionReport
 

@@ -1,7 +1,7 @@
 """Small value types used by several contracts."""
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
@@ -80,5 +80,5 @@ class Problem(BaseModel):
     status: int
     detail: str = ""
     instance: str | None = None
-    errors: list[dict] | None = None
-    report: dict | None = Field(None, description="The failed step's own report, e.g. a commands document.")
+    errors: list[dict[str, Any]] | None = None
+    report: dict[str, Any] | None = Field(None, description="The failed step's own report, e.g. a commands document.")

@@ -7,8 +7,18 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BeforeValidator, Field, field_validator
 
-from shared.schemas.common import (Calibration, Contract, Finite, HandSide, ImageTransform, Integer, Intrinsics,
-                                   Problem, Robot, not_bool)
+from shared.schemas.common import (
+    Calibration,
+    Contract,
+    Finite,
+    HandSide,
+    ImageTransform,
+    Integer,
+    Intrinsics,
+    Problem,
+    Robot,
+    not_bool,
+)
 from shared.schemas.stage import CandidateScore
 
 Status = Literal["queued", "running", "succeeded", "failed", "canceled"]
@@ -38,7 +48,8 @@ class PlanOptions(Contract):
 
     robot: Robot = "franka_panda"
     seed: Annotated[int, Field(ge=0, le=2**32 - 1), BeforeValidator(not_bool)] | None = Field(
-        None, description="Sampling seed; drawn by the gateway when absent.")
+        None, description="Sampling seed; drawn by the gateway when absent."
+    )
     steps: Integer = Field(40, ge=1, le=200, description="Denoising steps per stage.")
     text_guidance: Finite = Field(2.0, ge=0, le=20, description="Text CFG weight w_text.")
     history_guidance: Finite = Field(1.5, ge=0, le=20, description="History guidance weight w_hist.")
@@ -46,8 +57,13 @@ class PlanOptions(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the uploaded image, pixels.")
     calibration: Calibration | None = Field(None, description="Camera-to-robot transform; default: robot profile's.")
     hand: HandSide = Field("right", description="Which hand the extractor tracks.")
-    samples: Integer = Field(1, ge=1, le=MAX_SAMPLES, description="Candidates per stage (best-of-N): each is extracted "
-                         "(and executed), scored, and the best one continues the plan.")
+    samples: Integer = Field(
+        1,
+        ge=1,
+        le=MAX_SAMPLES,
+        description="Candidates per stage (best-of-N): each is extracted "
+        "(and executed), scored, and the best one continues the plan.",
+    )
 
     @field_validator("history_frames")
     @classmethod
@@ -98,7 +114,8 @@ class JobRef(Contract):
     candidate: int | None = Field(None, description="1-based candidate of the stage, for a candidate's jobs.")
     weight: float = Field(1.0, description="Share of the plan's progress this job accounts for.")
     depends_on: list[str] | None = Field(
-        None, description="Names of the jobs this one waits for; null: the job before it in the chain.")
+        None, description="Names of the jobs this one waits for; null: the job before it in the chain."
+    )
 
 
 class PlanSpec(Contract):
@@ -140,7 +157,8 @@ class JobState(Contract):
     backend: str | None = None
     error: Problem | None = None
     candidates: list[CandidateScore] | None = Field(
-        None, description="A select job's result: the scores of its stage's candidates, the chosen one marked.")
+        None, description="A select job's result: the scores of its stage's candidates, the chosen one marked."
+    )
     quality: ExtractionQuality | None = Field(None, description="Extractor jobs, once they succeed.")
 
 
@@ -184,7 +202,8 @@ class Plan(Contract):
     options: PlanOptions
     stages: list[JobState]
     candidates: list[StageCandidates] = Field(
-        default_factory=list, description="Best-of-N (`samples` > 1): each stage's candidates with their scores.")
+        default_factory=list, description="Best-of-N (`samples` > 1): each stage's candidates with their scores."
+    )
     extraction: JobState | None = None
     execution: JobState | None = None
     backends: dict[str, str]

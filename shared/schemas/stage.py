@@ -23,13 +23,16 @@ class CandidateScore(Contract):
     seed: int
     score: Fraction
     measured_fraction: Fraction | None = Field(
-        None, description="Frames whose hand was measured: detected and not filled in by interpolation.")
+        None, description="Frames whose hand was measured: detected and not filled in by interpolation."
+    )
     camera_stillness: Fraction | None = Field(
-        None, description="1 - camera-motion score / its threshold, clipped (the paper filtered camera motion).")
+        None, description="1 - camera-motion score / its threshold, clipped (the paper filtered camera motion)."
+    )
     camera_motion: Finite | None = Field(None, description="The extractor's camera-motion score, pixels.")
     ik_reached_fraction: Fraction | None = Field(None, description="Waypoints the IK reached (executor).")
     joint_limit_margin: Fraction | None = Field(
-        None, description="Smallest distance of any commanded joint to its nearer limit over half its range.")
+        None, description="Smallest distance of any commanded joint to its nearer limit over half its range."
+    )
     smoothness: Fraction | None = Field(None, description="1 / (1 + mean wrist jerk / jerk scale).")
     mean_jerk: Finite | None = Field(None, description="Mean norm of the wrist's third derivative, m/s^3.")
     weights: dict[str, float] = Field(description="Weight of each component in `score`.")
@@ -62,9 +65,11 @@ class StageInfo(Contract):
         default_factory=dict, description="Backend-specific state the next stage continues from."
     )
     candidate: int | None = Field(
-        None, description="Which candidate (1-based) of the stage this is; null when the plan has one sample.")
+        None, description="Which candidate (1-based) of the stage this is; null when the plan has one sample."
+    )
     candidates: list[CandidateScore] = Field(
-        default_factory=list, description="In stages/<k>/stage.json of a best-of-N plan: every candidate's score.")
+        default_factory=list, description="In stages/<k>/stage.json of a best-of-N plan: every candidate's score."
+    )
 
     model_config = {"populate_by_name": True}
 

@@ -8,7 +8,9 @@ from pydantic import Field, model_validator
 
 from shared.schemas.common import Contract, Finite, HandSide, Intrinsics, Mat4, Quat, Vec3
 
-Keypoints2 = Annotated[list[Annotated[list[Finite], Field(min_length=2, max_length=2)]], Field(min_length=21, max_length=21)]
+Keypoints2 = Annotated[
+    list[Annotated[list[Finite], Field(min_length=2, max_length=2)]], Field(min_length=21, max_length=21)
+]
 Keypoints3 = Annotated[list[Vec3], Field(min_length=21, max_length=21)]
 
 
@@ -41,9 +43,12 @@ class TrajectoryFrame(Contract):
     t: Finite = Field(ge=0, description="Seconds from the first frame.")
     detected: bool = Field(description="The hand was found in this frame.")
     interpolated: bool = Field(description="Pose filled in by temporal completion, not measured.")
-    measured: bool = Field(False, description="The hand model explained this frame's keypoints and the fit used "
-                           "them (the complement of `interpolated`; when absent, as in documents of earlier "
-                           "extractors, taken as that complement).")
+    measured: bool = Field(
+        False,
+        description="The hand model explained this frame's keypoints and the fit used "
+        "them (the complement of `interpolated`; when absent, as in documents of earlier "
+        "extractors, taken as that complement).",
+    )
     confidence: Finite = Field(ge=0, le=1)
     keypoints_uv: Keypoints2 | None = Field(None, description="21 keypoints in pixels of the planner frame.")
     keypoints_cam0: Keypoints3 | None = Field(None, description="21 keypoints in C0, meters.")
@@ -104,23 +109,41 @@ class CameraMotion(Contract):
     flagged: bool
     rotations_wxyz: list[Quat] = Field(description="Per frame, camera rotation relative to frame 0.")
     translation_directions: list[Vec3] = Field(description="Per frame, unit direction (or zero) relative to frame 0.")
-    degenerate_frames: int = Field(0, ge=0, description="Frames whose background gave no usable geometry (a "
-                                   "textureless or still scene, too few features): taken as no camera motion.")
+    degenerate_frames: int = Field(
+        0,
+        ge=0,
+        description="Frames whose background gave no usable geometry (a "
+        "textureless or still scene, too few features): taken as no camera motion.",
+    )
 
 
 class Quality(Contract):
     detection_rate: Finite = Field(ge=0, le=1)
     longest_gap: int = Field(ge=0, description="Longest run of frames without a detection.")
     mean_jerk: Finite = Field(description="Mean norm of the wrist's third derivative, m/s^3.")
-    measured_fraction: Finite = Field(0.0, ge=0, le=1, description="Share of the frames the hand model explained "
-                                      "(`measured`); the others are filled in by temporal completion.")
-    reprojection_px: Finite | None = Field(None, ge=0, description="Median RMS reprojection residual of the "
-                                           "hand model over the measured frames, pixels.")
-    hand_length_m: Finite | None = Field(None, gt=0, description="Hand length (wrist to middle fingertip) the "
-                                         "video was lifted with, meters: the population prior, or fitted to the "
-                                         "depth map.")
-    depth_residual_m: Finite | None = Field(None, ge=0, description="With a depth map: RMS difference between it "
-                                            "and the fitted hand's surface over the hand's pixels (inliers), meters.")
+    measured_fraction: Finite = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="Share of the frames the hand model explained "
+        "(`measured`); the others are filled in by temporal completion.",
+    )
+    reprojection_px: Finite | None = Field(
+        None, ge=0, description="Median RMS reprojection residual of the hand model over the measured frames, pixels."
+    )
+    hand_length_m: Finite | None = Field(
+        None,
+        gt=0,
+        description="Hand length (wrist to middle fingertip) the "
+        "video was lifted with, meters: the population prior, or fitted to the "
+        "depth map.",
+    )
+    depth_residual_m: Finite | None = Field(
+        None,
+        ge=0,
+        description="With a depth map: RMS difference between it "
+        "and the fitted hand's surface over the hand's pixels (inliers), meters.",
+    )
 
 
 class HandTrajectory(Contract):

@@ -38,8 +38,9 @@ REPLAY_PIXELS = """async (times) => {
 
 
 @pytest.mark.parametrize("robot, joints, end_effector", [("franka_panda", 7, 1), ("g1_inspire", 7, 6)])
-def test_the_robot_view_plays_the_replay_and_plots_every_joint(page: Page, stack: Stack, client: httpx.Client,
-                                                               robot: str, joints: int, end_effector: int) -> None:
+def test_the_robot_view_plays_the_replay_and_plots_every_joint(
+    page: Page, stack: Stack, client: httpx.Client, robot: str, joints: int, end_effector: int
+) -> None:
     plan = submit(client, ["pick up the cup"], seed="4", robot=robot)
     open_plan(page, stack.url, plan["id"], API_KEY)
     page.wait_for_selector("body[data-done=true]", timeout=PLAN_TIMEOUT_MS)

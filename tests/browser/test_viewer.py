@@ -23,8 +23,15 @@ from tests.test_plans_e2e import submit
 
 CHROMIUM = shutil.which("chromium")
 # Without these, Chromium keeps trying hosts this closed network refuses; as root it needs --no-sandbox.
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-sync",
-                 "--disable-background-networking", "--disable-component-update"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-sync",
+    "--disable-background-networking",
+    "--disable-component-update",
+]
 PLAN_TIMEOUT_MS = 180_000
 
 if CHROMIUM is None and os.environ.get("LVP_REQUIRE_BROWSER"):
@@ -69,8 +76,9 @@ def drawn_frames(trajectory: dict) -> int:
     return sum(frame["keypoints_uv"] is not None for frame in trajectory["frames"])
 
 
-def test_the_viewer_follows_a_plan_and_shows_its_video_and_wrist_path(page: Page, stack: Stack,
-                                                                      client: httpx.Client) -> None:
+def test_the_viewer_follows_a_plan_and_shows_its_video_and_wrist_path(
+    page: Page, stack: Stack, client: httpx.Client
+) -> None:
     plan = submit(client, ["pick up the cup"], seed="4", robot="franka_panda")
     open_plan(page, stack.url, plan["id"], API_KEY)
     page.wait_for_selector("body[data-done=true]", timeout=PLAN_TIMEOUT_MS)
@@ -88,8 +96,9 @@ def test_the_viewer_follows_a_plan_and_shows_its_video_and_wrist_path(page: Page
     assert page.locator("#downloads a").all_text_contents() == ["trajectory.json", "commands.json"]
 
 
-def test_a_video_with_frames_without_the_hand_is_drawn_with_a_gap(page: Page, stack: Stack,
-                                                                  client: httpx.Client) -> None:
+def test_a_video_with_frames_without_the_hand_is_drawn_with_a_gap(
+    page: Page, stack: Stack, client: httpx.Client
+) -> None:
     (stage,) = make_stages(6, with_release=False)
     frames = decode_frames(stage.video)
     frames[20:28] = cv2.resize(tabletop(), frames.shape[2:0:-1])  # the table alone: no hand to find

@@ -12,15 +12,31 @@ from tests.images import scene
 
 
 def lvp(*args: str, url: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cli.main", *args, "--url", url, "--key", API_KEY],
-                          capture_output=True, text=True, timeout=180)
+    return subprocess.run(
+        [sys.executable, "-m", "cli.main", *args, "--url", url, "--key", API_KEY],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
 
 
 def test_plan_wait_downloads_every_artifact(stack: Stack, tmp_path: Path) -> None:
     image = tmp_path / "scene.jpg"
     image.write_bytes(scene())
-    result = lvp("plan", str(image), "pick up the cup", "put it down", "--robot", "none", "--history-frames", "5",
-                 "--wait", "--out", str(tmp_path / "out"), url=stack.url)
+    result = lvp(
+        "plan",
+        str(image),
+        "pick up the cup",
+        "put it down",
+        "--robot",
+        "none",
+        "--history-frames",
+        "5",
+        "--wait",
+        "--out",
+        str(tmp_path / "out"),
+        url=stack.url,
+    )
     assert result.returncode == 0, result.stderr
     (folder,) = (tmp_path / "out").iterdir()
     manifest = json.loads((folder / "manifest.json").read_text())

@@ -16,8 +16,9 @@ from tests.extractor.stub_stages import make_stages
 
 
 def lvp_extract(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cli.main", "extract", *args], capture_output=True, text=True,
-                          timeout=180)
+    return subprocess.run(
+        [sys.executable, "-m", "cli.main", "extract", *args], capture_output=True, text=True, timeout=180
+    )
 
 
 @pytest.fixture(scope="module")

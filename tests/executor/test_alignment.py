@@ -49,7 +49,10 @@ def test_rejects_non_rotations_with_their_data(seed: int, kind: str) -> None:
     error = caught.value
     assert isinstance(error, InvalidInput) and error.status == 422
     assert error.data["rotation"] == m.tolist()
-    assert error.data["orthonormality_error"] > ROTATION_TOLERANCE or abs(error.data["determinant"] - 1) > ROTATION_TOLERANCE
+    assert (
+        error.data["orthonormality_error"] > ROTATION_TOLERANCE
+        or abs(error.data["determinant"] - 1) > ROTATION_TOLERANCE
+    )
 
 
 def test_rejects_nan_matrix() -> None:

@@ -16,13 +16,19 @@ def _trajectory(frames: int = 5) -> HandTrajectory:
     return trajectory_from_poses([pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5])) for _ in range(frames)])
 
 
-def _with_retargeting(trajectory: HandTrajectory, width: list[float], motors: list[list[float]],
-                      names: tuple[str, ...] = MOTOR_NAMES) -> HandTrajectory:
+def _with_retargeting(
+    trajectory: HandTrajectory, width: list[float], motors: list[list[float]], names: tuple[str, ...] = MOTOR_NAMES
+) -> HandTrajectory:
     n = trajectory.frame_count
     document = trajectory.model_dump(by_alias=True)
     document["retargeting"] = {
-        "dexterous": {"hand": "inspire_right", "joint_names": [], "joint_angles": [[] for _ in range(n)],
-                      "motor_names": list(names), "motor_commands": motors},
+        "dexterous": {
+            "hand": "inspire_right",
+            "joint_names": [],
+            "joint_angles": [[] for _ in range(n)],
+            "motor_names": list(names),
+            "motor_commands": motors,
+        },
         "gripper": {"width": width, "events": [], "grasp_frames": []},
     }
     return HandTrajectory.model_validate(document)

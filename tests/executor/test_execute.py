@@ -70,14 +70,18 @@ def requests(draw: st.DrawFn) -> tuple[ExecutionRequest, np.ndarray | None]:
     initial = rng.uniform(robot.lower, robot.upper) if draw(st.booleans()) else None
     fields = {"initial_q": initial.tolist() if initial is not None else None}
     if draw(st.booleans()):
-        request, _ = _request(robot_name, joint_path(robot, rng, frames, speed=draw(st.floats(0.1, 4.0))), seed,
-                              **fields)
+        request, _ = _request(
+            robot_name, joint_path(robot, rng, frames, speed=draw(st.floats(0.1, 4.0))), seed, **fields
+        )
         return request, initial
-    poses = [pin.SE3(Rotation.random(random_state=rng.integers(1 << 31)).as_matrix(), rng.uniform(-1.5, 1.5, 3))
-             for _ in range(frames)]
+    poses = [
+        pin.SE3(Rotation.random(random_state=rng.integers(1 << 31)).as_matrix(), rng.uniform(-1.5, 1.5, 3))
+        for _ in range(frames)
+    ]
     calibration = random_calibration(rng) if draw(st.booleans()) else None
-    return ExecutionRequest(trajectory=trajectory_from_poses(poses), robot=robot_name, calibration=calibration,
-                            **fields), initial
+    return ExecutionRequest(
+        trajectory=trajectory_from_poses(poses), robot=robot_name, calibration=calibration, **fields
+    ), initial
 
 
 @settings(max_examples=24, deadline=None)

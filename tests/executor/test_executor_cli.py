@@ -33,8 +33,20 @@ def test_writes_commands(files: tuple[Path, Path], tmp_path: Path, capsys: pytes
     trajectory, calibration = files
     q0 = load_robot("franka_panda").comfortable_q
     out = tmp_path / "out" / "commands.json"
-    code = main([str(trajectory), "--robot", "franka_panda", "--calibration", str(calibration),
-                 "--initial-q", ",".join(map(str, q0[:3])), *map(str, q0[3:]), "-o", str(out)])
+    code = main(
+        [
+            str(trajectory),
+            "--robot",
+            "franka_panda",
+            "--calibration",
+            str(calibration),
+            "--initial-q",
+            ",".join(map(str, q0[:3])),
+            *map(str, q0[3:]),
+            "-o",
+            str(out),
+        ]
+    )
     assert code == 0
     commands = RobotCommands.model_validate_json(out.read_text())
     assert commands.status == "succeeded" and commands.points[0].positions == pytest.approx(q0.tolist())
@@ -46,8 +58,9 @@ def test_failed_plan_still_writes_the_document(files: tuple[Path, Path], tmp_pat
     far = {"rotation": np.eye(3).tolist(), "translation": [10.0, 0.0, 0.0]}
     (tmp_path / "far.json").write_text(json.dumps(far))
     out = tmp_path / "commands.json"
-    code = main([str(trajectory), "--robot", "franka_panda", "--calibration", str(tmp_path / "far.json"),
-                 "-o", str(out)])
+    code = main(
+        [str(trajectory), "--robot", "franka_panda", "--calibration", str(tmp_path / "far.json"), "-o", str(out)]
+    )
     assert code == 1
     assert RobotCommands.model_validate_json(out.read_text()).status == "failed"
 
@@ -69,8 +82,9 @@ def test_invalid_input_exits_2(files: tuple[Path, Path], tmp_path: Path, capsys:
 
 def test_standard_output(files: tuple[Path, Path], capsys: pytest.CaptureFixture) -> None:
     trajectory, calibration = files
-    assert main([str(trajectory), "--robot", "g1_inspire", "--calibration", str(calibration),
-                 "--min-reached-fraction", "0"]) in (0, 1)
+    assert main(
+        [str(trajectory), "--robot", "g1_inspire", "--calibration", str(calibration), "--min-reached-fraction", "0"]
+    ) in (0, 1)
     assert RobotCommands.model_validate_json(capsys.readouterr().out).robot == "g1_inspire"
 
 

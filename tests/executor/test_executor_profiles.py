@@ -57,7 +57,9 @@ def test_g1_hand_is_mounted_thumb_up_fingers_forward() -> None:
     tip = wrist.actInv(data.oMf[model.getFrameId("middle_tip")].translation)
     thumb = wrist.actInv(data.oMf[model.getFrameId("thumb_proximal_base")].translation)
     assert tip[0] > 0.2 and abs(tip[1]) < 0.03  # fingers along the forearm (+x of the wrist link)
-    index, pinky = (wrist.actInv(data.oMf[model.getFrameId(f)].translation) for f in ("index_proximal", "pinky_proximal"))
+    index, pinky = (
+        wrist.actInv(data.oMf[model.getFrameId(f)].translation) for f in ("index_proximal", "pinky_proximal")
+    )
     assert index[2] > pinky[2]  # index above pinky: thumb side up
     assert thumb[1] > 0  # the thumb sits on the palm side, toward the body's midline
 
@@ -77,8 +79,10 @@ def _palm(fingers: list[float], normal: list[float]) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", sorted(PROFILES))
-@pytest.mark.parametrize("fingers, normal", [([0, 0, 1], [0, 1, 0]), ([0, 0, 1], [-1, 0, 0]),
-                                             ([0, 0.5, 0.866], [0, 0.866, -0.5]), ([0, -1, 0], [0, 0, 1])])
+@pytest.mark.parametrize(
+    "fingers, normal",
+    [([0, 0, 1], [0, 1, 0]), ([0, 0, 1], [-1, 0, 0]), ([0, 0.5, 0.866], [0, 0.866, -0.5]), ([0, -1, 0], [0, 0, 1])],
+)
 def test_default_anchor_is_reachable_for_a_forward_reaching_hand(name: str, fingers: list, normal: list) -> None:
     """The default calibration's centre, where the median wrist goes, is a place where the arm can take a wrist
     that reaches forward (away from the camera: fingers ahead, palm down or to the side) or, as the stub planner
@@ -87,6 +91,7 @@ def test_default_anchor_is_reachable_for_a_forward_reaching_hand(name: str, fing
     anchor = robot.profile.default_calibration
     wrist = pin.SE3(np.array(anchor.rotation) @ _palm(fingers, normal), np.array(anchor.centre))
     solver = DampedLeastSquaresIK(robot)
-    sol = solver.solve_with_restarts(wrist * robot.profile.wrist_to_ee, [robot.comfortable_q, robot.mid_range],
-                                     np.random.default_rng(0), restarts=30)
+    sol = solver.solve_with_restarts(
+        wrist * robot.profile.wrist_to_ee, [robot.comfortable_q, robot.mid_range], np.random.default_rng(0), restarts=30
+    )
     assert sol.reached

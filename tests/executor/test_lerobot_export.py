@@ -14,16 +14,24 @@ from services.executor.exports.lerobot_export import lerobot_tar
 from shared.video import probe
 from tests.executor.export_plans import small_plan
 
-FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet", "meta/episodes/chunk-000/file-000.parquet",
-         "data/chunk-000/file-000.parquet", "videos/observation.images.camera/chunk-000/file-000.mp4")
+FILES = (
+    "meta/info.json",
+    "meta/stats.json",
+    "meta/tasks.parquet",
+    "meta/episodes/chunk-000/file-000.parquet",
+    "data/chunk-000/file-000.parquet",
+    "videos/observation.images.camera/chunk-000/file-000.mp4",
+)
 
 
 @pytest.mark.parametrize("robot_name, dim", [("franka_panda", 8), ("g1_inspire", 13)])
 def test_lerobot_dataset_reads_back_in_the_v3_layout(robot_name: str, dim: int) -> None:
     plan = small_plan(robot_name)
     with tarfile.open(fileobj=io.BytesIO(lerobot_tar(plan, "pick up the cup"))) as tar:
-        files = {m.name.split("/", 1)[1]: tar.extractfile(m).read()  # type: ignore[union-attr]
-                 for m in tar.getmembers()}
+        files = {
+            m.name.split("/", 1)[1]: tar.extractfile(m).read()  # type: ignore[union-attr]
+            for m in tar.getmembers()
+        }
     assert set(files) == set(FILES)
     info = json.loads(files["meta/info.json"])
     n = len(plan.frames)
@@ -35,8 +43,15 @@ def test_lerobot_dataset_reads_back_in_the_v3_layout(robot_name: str, dim: int) 
     assert features["observation.images.camera"]["dtype"] == "video"
     assert features["observation.images.camera"]["shape"] == list(plan.frames.shape[1:])
     data = pq.read_table(io.BytesIO(files["data/chunk-000/file-000.parquet"]))
-    assert set(data.column_names) == {"observation.state", "action", "timestamp", "frame_index", "episode_index",
-                                      "index", "task_index"}
+    assert set(data.column_names) == {
+        "observation.state",
+        "action",
+        "timestamp",
+        "frame_index",
+        "episode_index",
+        "index",
+        "task_index",
+    }
     assert data.num_rows == n
     state = np.array(data.column("observation.state").to_pylist())
     action = np.array(data.column("action").to_pylist())

@@ -33,14 +33,15 @@ def test_mcap_reads_back_with_ros2_schemas_and_plan_timestamps(robot_name: str, 
         messages.setdefault(channel.topic, []).append((message, decoded))
     assert set(messages) == set(SCHEMAS)
     commands, start = plan.commands, plan.start_ns
-    (message, arm), = messages[TOPICS["arm"]]
+    ((message, arm),) = messages[TOPICS["arm"]]
     assert list(arm.joint_names) == commands.joint_names and len(arm.points) == len(commands.points)
     assert message.log_time == start and arm.header.frame_id == commands.description.base_frame
     last = arm.points[-1]
     assert last.time_from_start.sec + last.time_from_start.nanosec * 1e-9 == pytest.approx(
-        commands.points[-1].time_from_start, abs=1e-9)
+        commands.points[-1].time_from_start, abs=1e-9
+    )
     assert np.allclose(last.positions, commands.points[-1].positions)
-    (_, hand), = messages[TOPICS["hand"]]
+    ((_, hand),) = messages[TOPICS["hand"]]
     assert len(hand.joint_names) == hand_joints and len(hand.points) == len(commands.points)
     wrist = messages[TOPICS["wrist"]]
     assert len(wrist) == len(plan.trajectory.frames)
@@ -54,7 +55,7 @@ def test_mcap_reads_back_with_ros2_schemas_and_plan_timestamps(robot_name: str, 
     assert len(images) == len(plan.frames)
     first = np.asarray(Image.open(io.BytesIO(bytes(images[0][1].data))))
     assert images[0][1].format == "jpeg" and first.shape == plan.frames[0].shape
-    (_, tf), = messages[TOPICS["tf"]]
+    ((_, tf),) = messages[TOPICS["tf"]]
     transform = tf.transforms[0].transform
     assert tf.transforms[0].child_frame_id == "camera"
     assert np.allclose([transform.translation.x, transform.translation.y, transform.translation.z], t)

@@ -73,8 +73,9 @@ def test_replay_videos_have_the_plans_frames_and_size() -> None:
     trajectory, commands = _plan("franka_panda")
     frames = np.full((FRAMES, trajectory.height, trajectory.width, 3), 40, dtype=np.uint8)
     progress: list[float] = []
-    replay, side_by_side = render_replay(frames, np.arange(FRAMES) / FPS, commands, trajectory.intrinsics,
-                                         on_frame=progress.append)
+    replay, side_by_side = render_replay(
+        frames, np.arange(FRAMES) / FPS, commands, trajectory.intrinsics, on_frame=progress.append
+    )
     assert replay.shape == frames.shape and side_by_side.shape == (FRAMES, trajectory.height, 2 * trajectory.width, 3)
     assert np.array_equal(side_by_side[:, :, : trajectory.width], frames)
     assert np.array_equal(side_by_side[:, :, trajectory.width :], replay)

@@ -44,10 +44,8 @@ def tracked_stages(extractor: Extractor) -> list[TrackedStage]:
     """Every stage of the subset, decoded from its H.264 video and observed (MediaPipe, background) once: the stub
     hand (STUB_SEEDS) and the mesh hand (MESH_SEEDS at the 50th percentile, SIZE_SEEDS at the 5th and 95th)."""
     videos = [("stub", stage) for seed in STUB_SEEDS for stage in make_stages(seed, seed in RELEASE_SEEDS)]
-    videos += [("p50", stage) for seed in MESH_SEEDS
-               for stage in make_mesh_stages(seed, "p50", seed in RELEASE_SEEDS)]
-    videos += [(size, stage) for size in ("p5", "p95") for seed in SIZE_SEEDS
-               for stage in make_mesh_stages(seed, size)]
+    videos += [("p50", stage) for seed in MESH_SEEDS for stage in make_mesh_stages(seed, "p50", seed in RELEASE_SEEDS)]
+    videos += [(size, stage) for size in ("p5", "p95") for seed in SIZE_SEEDS for stage in make_mesh_stages(seed, size)]
     out = []
     for hand, stage in videos:
         frames = decode_frames(stage.video)

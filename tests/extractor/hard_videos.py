@@ -30,23 +30,37 @@ class HardVideo:
 
 def _stage(image: np.ndarray, seed: int) -> np.ndarray:
     """The frames (T, 480, 832, 3) of the stub's reach-grasp-lift over `image` (832x480 RGB), still camera."""
-    return StubBackend().generate(StageInput(
-        stage=1, num_stages=1, instruction="pick it up", image=image, history=None, seed=seed, steps=1,
-        text_guidance=0.0, history_guidance=0.0, intrinsics=Intrinsics(**INTRINSICS)), lambda fraction: None).frames
+    return (
+        StubBackend()
+        .generate(
+            StageInput(
+                stage=1,
+                num_stages=1,
+                instruction="pick it up",
+                image=image,
+                history=None,
+                seed=seed,
+                steps=1,
+                text_guidance=0.0,
+                history_guidance=0.0,
+                intrinsics=Intrinsics(**INTRINSICS),
+            ),
+            lambda fraction: None,
+        )
+        .frames
+    )
 
 
 def blank_background() -> HardVideo:
     """The hand over a uniform grey wall: no background feature to track the camera with."""
-    return HardVideo("blank background", encode_mp4(_stage(np.full((480, 832, 3), 170, np.uint8), 3), FPS),
-                     frozenset())
+    return HardVideo("blank background", encode_mp4(_stage(np.full((480, 832, 3), 170, np.uint8), 3), FPS), frozenset())
 
 
 def mirrored() -> HardVideo:
     """A right hand's video mirrored left to right: every frame looks like (and MediaPipe labels it) a left hand,
     while the user asks for `hand=right`. A model of either hand can explain a mirrored hand's keypoints (the
     mirror image of a palm seen from the front is the palm seen from the back)."""
-    return HardVideo("mirrored", encode_mp4(np.ascontiguousarray(_stage(tabletop(), 4)[:, :, ::-1]), FPS),
-                     frozenset())
+    return HardVideo("mirrored", encode_mp4(np.ascontiguousarray(_stage(tabletop(), 4)[:, :, ::-1]), FPS), frozenset())
 
 
 def leaving() -> HardVideo:

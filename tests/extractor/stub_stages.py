@@ -46,10 +46,22 @@ def make_stages(seed: int, with_release: bool, intrinsics: Intrinsics = TRUE_INT
     stages = []
     history, state = None, {}
     for stage in (1, 2) if with_release else (1,):
-        out = backend.generate(StageInput(
-            stage=stage, num_stages=2, instruction="pick up the object and put it down", image=tabletop(),
-            history=history, seed=seed, steps=1, text_guidance=0.0, history_guidance=0.0, intrinsics=intrinsics,
-            previous_state=state), lambda fraction: None)
+        out = backend.generate(
+            StageInput(
+                stage=stage,
+                num_stages=2,
+                instruction="pick up the object and put it down",
+                image=tabletop(),
+                history=history,
+                seed=seed,
+                steps=1,
+                text_guidance=0.0,
+                history_guidance=0.0,
+                intrinsics=intrinsics,
+                previous_state=state,
+            ),
+            lambda fraction: None,
+        )
         truth = HandTruth.model_validate_json(out.artifacts["truth.json"])
         stages.append(StubStage(seed, stage, encode_mp4(out.frames, FPS), truth, out.artifacts["depth.png"]))
         history, state = out.frames[-1:], out.state

@@ -7,7 +7,6 @@ figures over 20 videos per hand. A bound the extractor does not reach yet is an 
 test turns red once it is reached, so that the mark goes), never a looser bound.
 """
 
-import numpy as np
 import pytest
 
 from services.extractor.evaluation import Figures, figures
@@ -48,8 +47,9 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
 
 
 @pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
-def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(results: dict[str, Figures],
-                                                                             hand: str) -> None:
+def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
+    results: dict[str, Figures], hand: str
+) -> None:
     assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 

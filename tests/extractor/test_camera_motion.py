@@ -36,8 +36,9 @@ def test_a_turning_camera_is_recovered_within_a_tenth_of_a_degree_and_flagged() 
 
 def test_a_still_camera_gives_identity_and_a_low_score() -> None:
     rng = np.random.default_rng(0)
-    still = np.stack([np.clip(tabletop().astype(int) + rng.integers(-2, 3, tabletop().shape), 0, 255)
-                      for _ in range(17)]).astype(np.uint8)
+    still = np.stack(
+        [np.clip(tabletop().astype(int) + rng.integers(-2, 3, tabletop().shape), 0, 255) for _ in range(17)]
+    ).astype(np.uint8)
     motion = camera_poses(track_background(still, NO_HAND[:17], 16.0), K)
     np.testing.assert_allclose(motion.rotations, np.eye(3)[None].repeat(17, axis=0), atol=1e-9)
     assert motion.score < 0.2 and not motion.flagged
@@ -54,7 +55,7 @@ def test_translation_direction_of_a_moving_camera_over_a_deep_scene() -> None:
         seen = points - direction * 0.01 * t  # camera centre at direction * 1 cm * t, axes fixed
         uv = seen[:, :2] / seen[:, 2:] * 640.0 + [421.0, 236.0]
         for (u, v), z, c in sorted(zip(uv, seen[:, 2], colours), key=lambda item: -item[1]):
-            cv2.circle(image, (int(round(u)), int(round(v))), max(2, int(12 / z)), tuple(int(x) for x in c), -1)
+            cv2.circle(image, (round(u), round(v)), max(2, int(12 / z)), tuple(int(x) for x in c), -1)
         frames.append(cv2.GaussianBlur(image, (3, 3), 0))
     motion = camera_poses(track_background(np.stack(frames), NO_HAND[:25], 16.0), K)
     angles = np.degrees(np.arccos(np.clip(motion.translation_directions[8:] @ direction, -1, 1)))

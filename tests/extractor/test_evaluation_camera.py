@@ -20,13 +20,24 @@ def truth(keypoints_c0: np.ndarray, cameras: Rotation | None) -> HandTruth:
         if cameras is not None:
             k = cameras[i].inv().apply(k)
             frame["camera_rotation_wxyz"] = cameras[i].as_quat(scalar_first=True).tolist()
-        frame |= {"keypoints_cam": k.tolist(), "wrist_position": k[0].tolist(),
-                  "wrist_quaternion_wxyz": Rotation.from_matrix(palm_frame(k)).as_quat(scalar_first=True).tolist()}
+        frame |= {
+            "keypoints_cam": k.tolist(),
+            "wrist_position": k[0].tolist(),
+            "wrist_quaternion_wxyz": Rotation.from_matrix(palm_frame(k)).as_quat(scalar_first=True).tolist(),
+        }
         frames.append(frame)
-    return HandTruth.model_validate({
-        "stage": 1, "fps": 16.0, "width": 832, "height": 480,
-        "intrinsics": Intrinsics(fx=600.0, fy=600.0, cx=416.0, cy=240.0), "grasp_close_frames": [],
-        "grasp_open_frames": [], "frames": frames})
+    return HandTruth.model_validate(
+        {
+            "stage": 1,
+            "fps": 16.0,
+            "width": 832,
+            "height": 480,
+            "intrinsics": Intrinsics(fx=600.0, fy=600.0, cx=416.0, cy=240.0),
+            "grasp_close_frames": [],
+            "grasp_open_frames": [],
+            "frames": frames,
+        }
+    )
 
 
 def hand_in_c0(rng: np.random.Generator) -> np.ndarray:

@@ -21,9 +21,15 @@ def client(stack: Stack) -> httpx.Client:
 
 @pytest.mark.parametrize("video", hard_videos(), ids=lambda v: v.name)
 def test_a_hard_video_is_extracted_with_every_visible_frame_measured(client: httpx.Client, video: HardVideo) -> None:
-    response = client.post("/v1/extractions", files=[("video", ("demo.mp4", video.video, "video/mp4")),
-                                                     ("intrinsics", (None, json.dumps(INTRINSICS))),
-                                                     ("hand", (None, "right")), ("robot", (None, "none"))])
+    response = client.post(
+        "/v1/extractions",
+        files=[
+            ("video", ("demo.mp4", video.video, "video/mp4")),
+            ("intrinsics", (None, json.dumps(INTRINSICS))),
+            ("hand", (None, "right")),
+            ("robot", (None, "none")),
+        ],
+    )
     assert response.status_code == 202, response.text
     done = wait(client, response.json()["id"], kind="extractions", timeout_s=240)
     assert done["status"] == "succeeded", done["error"]

@@ -99,7 +99,7 @@ def rendered_depth(keypoints: np.ndarray, length: float, background_m: float | N
     depth = np.full((480, 832), background_m or 0.0)
     uv = project(keypoints, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
     (u0, v0), (u1, v1) = np.maximum(uv.min(axis=0) - 40, 0).astype(int), (uv.max(axis=0) + 40).astype(int)
-    v, u = np.mgrid[v0:min(v1, 480), u0:min(u1, 832)]
+    v, u = np.mgrid[v0 : min(v1, 480), u0 : min(u1, 832)]
     rays = np.stack([(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)], axis=1)
     hand = surface_depth(rays, keypoints, skeleton.SKIN_DEPTH_M * length / skeleton.HAND_LENGTH_M)
     depth[v.ravel()[np.isfinite(hand)], u.ravel()[np.isfinite(hand)]] = hand[np.isfinite(hand)]

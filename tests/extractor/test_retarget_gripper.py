@@ -7,7 +7,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from services.extractor.retarget_gripper import (
-    CANDIDATE_GATE_M, MAX_WIDTH, GraspCandidate, grasp_events, pinch_pose, retarget_gripper,
+    CANDIDATE_GATE_M,
+    MAX_WIDTH,
+    GraspCandidate,
+    grasp_events,
+    pinch_pose,
+    retarget_gripper,
 )
 from services.planner.backends.stub.hand_model import pose_hand
 from services.planner.backends.stub.track import min_jerk
@@ -15,8 +20,9 @@ from services.planner.backends.stub.track import min_jerk
 FPS = 16.0
 
 
-def aperture_profile(close_end: int, open_start: int, frames: int = 49, noise: float = 0.0,
-                     seed: int = 0) -> np.ndarray:
+def aperture_profile(
+    close_end: int, open_start: int, frames: int = 49, noise: float = 0.0, seed: int = 0
+) -> np.ndarray:
     """Aperture over palm size: open 1.0, closing over 6 frames to 0.3 by `close_end`, opening from `open_start`."""
     t = np.arange(frames, dtype=float)
     closing = min_jerk((t - (close_end - 5)) / 5)
@@ -114,9 +120,11 @@ def test_a_nearby_candidate_replaces_the_heuristic_grasp_and_a_far_one_does_not(
     plain = retarget_gripper(keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS).grasps[0]
     near = GraspCandidate(plain.position + [0.01, 0.0, 0.0], plain.rotation, 0.9)
     far = GraspCandidate(plain.position + [2 * CANDIDATE_GATE_M, 0.0, 0.0], plain.rotation, 1.0)
-    chosen = retarget_gripper(keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS,
-                              FixedCandidates({plain.frame: [far, near]})).grasps[0]
+    chosen = retarget_gripper(
+        keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS, FixedCandidates({plain.frame: [far, near]})
+    ).grasps[0]
     np.testing.assert_allclose(chosen.position, near.position)
-    ignored = retarget_gripper(keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS,
-                               FixedCandidates({plain.frame: [far]})).grasps[0]
+    ignored = retarget_gripper(
+        keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS, FixedCandidates({plain.frame: [far]})
+    ).grasps[0]
     np.testing.assert_allclose(ignored.position, plain.position)

@@ -5,7 +5,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from services.extractor.smoothing import (
-    SmoothingConfig, causal_savgol, fill_positions, fill_rotations, sign_continuous, smooth_rotations,
+    SmoothingConfig,
+    causal_savgol,
+    fill_positions,
+    fill_rotations,
+    sign_continuous,
+    smooth_rotations,
 )
 
 
@@ -16,9 +21,9 @@ def test_output_at_t_does_not_change_when_later_frames_change() -> None:
     y = causal_savgol(x, config)
     for t in (0, 5, 17, 38):
         changed = x.copy()
-        changed[t + 1:] += rng.normal(scale=10.0, size=changed[t + 1:].shape)
+        changed[t + 1 :] += rng.normal(scale=10.0, size=changed[t + 1 :].shape)
         np.testing.assert_array_equal(causal_savgol(changed, config)[: t + 1], y[: t + 1])
-        assert not np.allclose(causal_savgol(changed, config)[t + 1:], y[t + 1:])
+        assert not np.allclose(causal_savgol(changed, config)[t + 1 :], y[t + 1 :])
 
 
 @pytest.mark.parametrize(("window", "order"), [(9, 2), (5, 1), (13, 3)])

@@ -67,22 +67,36 @@ def test_queue_depth_backpressure_is_503_with_retry_after(settings: Settings, re
 def test_other_key_is_denied_every_route_of_the_plan(api: httpx.Client, gateway: Gateway) -> None:
     plan = submit(api, 1).json()
     other = httpx.Client(base_url=gateway.url, headers={"Authorization": "Bearer test-key-2"})
-    for method, path in [("GET", ""), ("GET", "/video"), ("GET", "/trajectory"), ("GET", "/commands"),
-                         ("GET", "/artifacts/input.png"), ("POST", "/cancel"), ("POST", "/executions")]:
+    for method, path in [
+        ("GET", ""),
+        ("GET", "/video"),
+        ("GET", "/trajectory"),
+        ("GET", "/commands"),
+        ("GET", "/artifacts/input.png"),
+        ("POST", "/cancel"),
+        ("POST", "/executions"),
+    ]:
         body = {"robot": "franka_panda"} if path == "/executions" else None
         response = other.request(method, f"/v1/plans/{plan['id']}{path}", json=body)
         assert response.status_code == 404, (method, path)
     assert api.get(f"/v1/plans/{plan['id']}").json()["status"] == "queued"
-    assert httpx.get(f"{gateway.url}/v1/plans/{plan['id']}", headers={"Authorization": "Bearer wrong"}) \
-        .status_code == 401
+    assert (
+        httpx.get(f"{gateway.url}/v1/plans/{plan['id']}", headers={"Authorization": "Bearer wrong"}).status_code == 401
+    )
 
 
 def test_no_path_traversal_through_ids_or_artifact_names(api: httpx.Client, settings: Settings) -> None:
     plan = submit(api, 1).json()
     secret = Path(settings.store).parent / "secret.txt"
     secret.write_text("not yours")
-    for name in ("../secret.txt", "..%2F..%2Fsecret.txt", "%2e%2e/%2e%2e/secret.txt", "stages/../../secret.txt",
-                 "/etc/passwd", "input.png/../../secret.txt"):
+    for name in (
+        "../secret.txt",
+        "..%2F..%2Fsecret.txt",
+        "%2e%2e/%2e%2e/secret.txt",
+        "stages/../../secret.txt",
+        "/etc/passwd",
+        "input.png/../../secret.txt",
+    ):
         response = api.get(f"/v1/plans/{plan['id']}/artifacts/{name}")
         assert response.status_code == 404 and "not yours" not in response.text, name
     for plan_id in ("..", "pl_../../etc", "PL_01M9MJ", "pl_" + "0" * 25 + "/"):

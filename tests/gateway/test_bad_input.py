@@ -72,18 +72,22 @@ def test_deeply_nested_json_body_is_400(api: httpx.Client, redis: Redis, setting
     assert_nothing_happened(redis, settings)
 
 
-def test_extraction_with_a_calibration_that_is_no_rotation_is_422(api: httpx.Client, redis: Redis,
-                                                                  settings: Settings) -> None:
-    parts = [("video", ("a.mp4", b"\0\0\0\x18ftypisom" + b"\0" * 64, "video/mp4")),
-             ("calibration", (None, NOT_A_ROTATION))]
+def test_extraction_with_a_calibration_that_is_no_rotation_is_422(
+    api: httpx.Client, redis: Redis, settings: Settings
+) -> None:
+    parts = [
+        ("video", ("a.mp4", b"\0\0\0\x18ftypisom" + b"\0" * 64, "video/mp4")),
+        ("calibration", (None, NOT_A_ROTATION)),
+    ]
     response = api.post("/v1/extractions", files=parts)
     assert response.status_code == 422, response.text
     assert response.json()["errors"][0]["field"] == "calibration.rotation"
     assert_nothing_happened(redis, settings)
 
 
-def test_a_refused_request_frees_its_idempotency_key_at_once(api: httpx.Client, redis: Redis,
-                                                            settings: Settings) -> None:
+def test_a_refused_request_frees_its_idempotency_key_at_once(
+    api: httpx.Client, redis: Redis, settings: Settings
+) -> None:
     files, data = MULTIPART["intrinsics that overflow on the planner frame"]()
     parts = files + [(key, (None, value)) for key, value in data]
     for _ in range(2):

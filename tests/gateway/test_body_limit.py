@@ -18,8 +18,10 @@ BOUNDARY = "lvp-test-boundary"
 
 
 def _head(path: str, media: str, framing: str) -> bytes:
-    return (f"POST {path} HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
-            f"Content-Type: {media}\r\n{framing}\r\n\r\n").encode()
+    return (
+        f"POST {path} HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
+        f"Content-Type: {media}\r\n{framing}\r\n\r\n"
+    ).encode()
 
 
 def read_response(sock: socket.socket) -> tuple[int, dict[str, str], bytes]:
@@ -37,8 +39,9 @@ def read_response(sock: socket.socket) -> tuple[int, dict[str, str], bytes]:
     return int(lines[0].split()[1]), headers, body
 
 
-def send_until_answered(url: str, head: bytes, parts: list[bytes], chunked: bool, most: int
-                        ) -> tuple[int, dict[str, str], bytes, int]:
+def send_until_answered(
+    url: str, head: bytes, parts: list[bytes], chunked: bool, most: int
+) -> tuple[int, dict[str, str], bytes, int]:
     """Send `head`, then the body `parts` (repeating the last) until the server answers or `most` body bytes are
     sent; the answer and the body bytes sent by then."""
     host, port = url.removeprefix("http://").split(":")
@@ -64,11 +67,14 @@ def assert_413_problem(status: int, headers: dict[str, str], body: bytes) -> Non
 
 
 def test_chunked_multipart_image_is_cut_off_at_the_limit(gateway: Gateway, redis: Redis) -> None:
-    part_head = (f"--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"image\"; filename=\"a.png\"\r\n"
-                 f"Content-Type: image/png\r\n\r\n").encode()
+    part_head = (
+        f'--{BOUNDARY}\r\nContent-Disposition: form-data; name="image"; filename="a.png"\r\n'
+        f"Content-Type: image/png\r\n\r\n"
+    ).encode()
     head = _head("/v1/plans", f"multipart/form-data; boundary={BOUNDARY}", "Transfer-Encoding: chunked")
-    status, headers, body, sent = send_until_answered(gateway.url, head, [part_head, b"\x89" * CHUNK],
-                                                      chunked=True, most=4 * MAX_PLAN_FORM_BYTES)
+    status, headers, body, sent = send_until_answered(
+        gateway.url, head, [part_head, b"\x89" * CHUNK], chunked=True, most=4 * MAX_PLAN_FORM_BYTES
+    )
     assert_413_problem(status, headers, body)
     assert sent <= MAX_PLAN_FORM_BYTES + SLACK, sent
     assert not redis.keys("lvp:plan:*")
@@ -77,16 +83,18 @@ def test_chunked_multipart_image_is_cut_off_at_the_limit(gateway: Gateway, redis
 def test_chunked_json_body_is_cut_off_at_the_json_limit(gateway: Gateway) -> None:
     head = _head("/v1/plans", "application/json", "Transfer-Encoding: chunked")
     start = b'{"instruction": "pick up the cup", "image": "data:image/png;base64,'
-    status, headers, body, sent = send_until_answered(gateway.url, head, [start, b"A" * CHUNK], chunked=True,
-                                                      most=4 * MAX_PLAN_FORM_BYTES)
+    status, headers, body, sent = send_until_answered(
+        gateway.url, head, [start, b"A" * CHUNK], chunked=True, most=4 * MAX_PLAN_FORM_BYTES
+    )
     assert_413_problem(status, headers, body)
     assert sent <= MAX_JSON_BYTES + SLACK, sent
 
 
 def test_chunked_execution_request_is_cut_off_at_its_limit(gateway: Gateway) -> None:
     head = _head("/v1/executions", "application/json", "Transfer-Encoding: chunked")
-    status, headers, body, sent = send_until_answered(gateway.url, head, [b'{"trajectory": "', b"A" * CHUNK],
-                                                      chunked=True, most=8 * MAX_REQUEST_BYTES)
+    status, headers, body, sent = send_until_answered(
+        gateway.url, head, [b'{"trajectory": "', b"A" * CHUNK], chunked=True, most=8 * MAX_REQUEST_BYTES
+    )
     assert_413_problem(status, headers, body)
     assert sent <= MAX_REQUEST_BYTES + SLACK, sent
 
@@ -95,15 +103,17 @@ def test_a_small_content_length_on_a_chunked_body_does_not_hide_it(gateway: Gate
     """Content-Length: 100 and Transfer-Encoding: chunked at once: either the framing is refused, or the body is
     counted as it comes; never read to its end past the limit."""
     head = _head("/v1/plans", "application/json", "Content-Length: 100\r\nTransfer-Encoding: chunked")
-    status, headers, _, sent = send_until_answered(gateway.url, head, [b'{"image": "', b"A" * CHUNK],
-                                                   chunked=True, most=4 * MAX_PLAN_FORM_BYTES)
+    status, headers, _, sent = send_until_answered(
+        gateway.url, head, [b'{"image": "', b"A" * CHUNK], chunked=True, most=4 * MAX_PLAN_FORM_BYTES
+    )
     assert status in (400, 413) and sent <= MAX_JSON_BYTES + SLACK, (status, sent)
     assert headers["content-type"].startswith("application/problem+json")
 
 
 def test_a_content_length_over_the_limit_is_refused_before_the_body(gateway: Gateway) -> None:
     head = _head("/v1/plans", f"multipart/form-data; boundary={BOUNDARY}", f"Content-Length: {2**40}")
-    status, headers, body, sent = send_until_answered(gateway.url, head, [b"x" * CHUNK], chunked=False,
-                                                      most=4 * MAX_PLAN_FORM_BYTES)
+    status, headers, body, sent = send_until_answered(
+        gateway.url, head, [b"x" * CHUNK], chunked=False, most=4 * MAX_PLAN_FORM_BYTES
+    )
     assert_413_problem(status, headers, body)
     assert sent <= SLACK, sent

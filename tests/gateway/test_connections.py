@@ -89,8 +89,9 @@ def _every_route(url: str) -> dict[str, httpx.Response]:
 
 
 @pytest.mark.parametrize("down", ["refused", "hung"])
-def test_every_route_answers_503_within_2_s_when_redis_is_down(settings: Settings, down: str,
-                                                                 silent_server: int) -> None:
+def test_every_route_answers_503_within_2_s_when_redis_is_down(
+    settings: Settings, down: str, silent_server: int
+) -> None:
     port = free_port() if down == "refused" else silent_server
     broken = settings.model_copy(update={"redis_url": f"redis://127.0.0.1:{port}/0"})
     with Gateway(broken, wait_for_updates=False) as gateway:

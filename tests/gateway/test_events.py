@@ -29,8 +29,12 @@ def test_a_stream_shows_each_write_and_ends_at_the_terminal_status(api: httpx.Cl
         state = records.get(plan["id"]).jobs["planner-1"]
         for progress in (0.25, 0.5):
             written = time.monotonic()
-            records.set_state(plan["id"], "running", "planning",
-                              jobs=[state.model_copy(update={"status": "running", "progress": progress})])
+            records.set_state(
+                plan["id"],
+                "running",
+                "planning",
+                jobs=[state.model_copy(update={"status": "running", "progress": progress})],
+            )
             event = next(stream)
             assert time.monotonic() - written < PROMPT_S
             assert event["status"] == "running" and event["stages"][0]["progress"] == progress
@@ -66,8 +70,10 @@ def test_errors_come_before_any_stream(api: httpx.Client, gateway: Gateway) -> N
     cases = [
         (api.get("/v1/plans/pl_doesnotexist0000000000/events"), 404),
         (api.get(f"/v1/extractions/{plan['id']}/events"), 404),  # a plan is not an extraction
-        (httpx.get(f"{gateway.url}/v1/plans/{plan['id']}/events",
-                   headers={"Authorization": f"Bearer {OTHER_KEY}"}), 404),  # another owner's
+        (
+            httpx.get(f"{gateway.url}/v1/plans/{plan['id']}/events", headers={"Authorization": f"Bearer {OTHER_KEY}"}),
+            404,
+        ),  # another owner's
         (httpx.get(f"{gateway.url}/v1/plans/{plan['id']}/events"), 401),
     ]
     for response, status in cases:

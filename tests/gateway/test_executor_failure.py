@@ -12,8 +12,12 @@ def test_an_executor_failure_is_a_422_execution_failed_problem(stack: Stack) -> 
     trajectory, _ = reachable_trajectory("franka_panda")
     # A rotation, so it passes validation, but a translation whose square overflows inside the executor.
     calibration = {"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "translation": [1e300, 0, 0]}
-    response = httpx.post(f"{stack.url}/v1/executions", headers={"Authorization": f"Bearer {API_KEY}"}, timeout=60,
-                          json={"trajectory": trajectory, "robot": "franka_panda", "calibration": calibration})
+    response = httpx.post(
+        f"{stack.url}/v1/executions",
+        headers={"Authorization": f"Bearer {API_KEY}"},
+        timeout=60,
+        json={"trajectory": trajectory, "robot": "franka_panda", "calibration": calibration},
+    )
     assert response.status_code == 422, response.text
     assert response.headers["content-type"].startswith("application/problem+json")
     problem = response.json()

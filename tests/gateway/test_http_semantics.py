@@ -9,8 +9,17 @@ from shared.settings import Settings
 from tests.gateway.test_plan_chain import submit
 
 PROBLEM = "application/problem+json"
-COMPARED = ("content-type", "content-length", "etag", "last-modified", "accept-ranges", "cache-control",
-            "retry-after", "www-authenticate", "content-security-policy")
+COMPARED = (
+    "content-type",
+    "content-length",
+    "etag",
+    "last-modified",
+    "accept-ranges",
+    "cache-control",
+    "retry-after",
+    "www-authenticate",
+    "content-security-policy",
+)
 
 
 def get_paths(settings: Settings, plan: str) -> list[str]:
@@ -19,8 +28,11 @@ def get_paths(settings: Settings, plan: str) -> list[str]:
     for route in create_app(settings).routes:
         contexts = getattr(route, "effective_route_contexts", None)
         routes += [(c.path, c.methods) for c in contexts()] if contexts else [(route.path, route.methods)]
-    return [path.replace("{name:path}", "{name}").format(id=plan, name="input.png") for path, methods in routes
-            if "GET" in methods and not path.startswith(("/docs", "/redoc"))]
+    return [
+        path.replace("{name:path}", "{name}").format(id=plan, name="input.png")
+        for path, methods in routes
+        if "GET" in methods and not path.startswith(("/docs", "/redoc"))
+    ]
 
 
 @pytest.fixture

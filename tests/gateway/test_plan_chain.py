@@ -41,9 +41,12 @@ def test_chain_is_enqueued_with_dependencies(api: httpx.Client, redis: Redis) ->
 
 
 def test_json_body_with_data_uri(api: httpx.Client) -> None:
-    body = {"image": "data:image/jpeg;base64," + base64.b64encode(scene()).decode(),
-            "instruction": ["open the drawer", "put the cup in"], "robot": "none",
-            "intrinsics": {"fx": 500, "fy": 500, "cx": 320, "cy": 240}}
+    body = {
+        "image": "data:image/jpeg;base64," + base64.b64encode(scene()).decode(),
+        "instruction": ["open the drawer", "put the cup in"],
+        "robot": "none",
+        "intrinsics": {"fx": 500, "fy": 500, "cx": 320, "cy": 240},
+    }
     response = api.post("/v1/plans", json=body)
     assert response.status_code == 202, response.text
     plan = response.json()
@@ -71,5 +74,6 @@ def test_list_is_newest_first_with_cursor_and_per_owner(api: httpx.Client, gatew
     assert [p["id"] for p in second["items"]] == [ids[0]] and second["next_cursor"] is None
     other = httpx.get(f"{gateway.url}/v1/plans", headers={"Authorization": "Bearer test-key-2"}).json()
     assert other["items"] == []
-    assert httpx.get(f"{gateway.url}/v1/plans/{ids[0]}",
-                     headers={"Authorization": "Bearer test-key-2"}).status_code == 404
+    assert (
+        httpx.get(f"{gateway.url}/v1/plans/{ids[0]}", headers={"Authorization": "Bearer test-key-2"}).status_code == 404
+    )

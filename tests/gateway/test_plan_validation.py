@@ -63,8 +63,7 @@ def assert_nothing_happened(redis: Redis, settings: Settings) -> None:
 
 
 @pytest.mark.parametrize("case", list(BAD_REQUESTS))
-def test_bad_multipart_request_is_a_4xx_problem(api: httpx.Client, redis: Redis, settings: Settings,
-                                                case: str) -> None:
+def test_bad_multipart_request_is_a_4xx_problem(api: httpx.Client, redis: Redis, settings: Settings, case: str) -> None:
     files, data = BAD_REQUESTS[case]()
     response = post(api, files=files, data=data)
     assert 400 <= response.status_code < 500, response.text
@@ -75,8 +74,16 @@ def test_bad_multipart_request_is_a_4xx_problem(api: httpx.Client, redis: Redis,
     assert_nothing_happened(redis, settings)
 
 
-@pytest.mark.parametrize("case,status", [("25 MB file", 413), ("30000x30000 PNG", 413), ("GIF", 415),
-                                         ("1001-character instruction", 422), ("9 stages", 422)])
+@pytest.mark.parametrize(
+    "case,status",
+    [
+        ("25 MB file", 413),
+        ("30000x30000 PNG", 413),
+        ("GIF", 415),
+        ("1001-character instruction", 422),
+        ("9 stages", 422),
+    ],
+)
 def test_status_codes(api: httpx.Client, case: str, status: int) -> None:
     files, data = BAD_REQUESTS[case]()
     assert post(api, files=files, data=data).status_code == status
@@ -94,8 +101,9 @@ BAD_JSON = {
     "NaN literal": b'{"image": "data:image/jpeg;base64,AAAA", "instruction": "x", "steps": NaN}',
     "not a data URI": json.dumps({"image": "http://example.com/a.png", "instruction": "x"}).encode(),
     "bad base64": json.dumps({"image": "data:image/png;base64,@@@@", "instruction": "x"}).encode(),
-    "empty instruction list": json.dumps({"image": "data:image/jpeg;base64," + base64.b64encode(JPEG).decode(),
-                                          "instruction": []}).encode(),
+    "empty instruction list": json.dumps(
+        {"image": "data:image/jpeg;base64," + base64.b64encode(JPEG).decode(), "instruction": []}
+    ).encode(),
     "array body": b"[1, 2, 3]",
 }
 
@@ -122,8 +130,11 @@ def test_missing_api_key_is_401(gateway, redis: Redis, settings: Settings) -> No
 
 
 def test_unknown_plan_is_404_problem(api: httpx.Client) -> None:
-    for path in ("/v1/plans/pl_00000000000000000000000000", "/v1/plans/../../etc/passwd",
-                 "/v1/plans/pl_00000000000000000000000000/video"):
+    for path in (
+        "/v1/plans/pl_00000000000000000000000000",
+        "/v1/plans/../../etc/passwd",
+        "/v1/plans/pl_00000000000000000000000000/video",
+    ):
         response = api.get(path)
         assert response.status_code == 404, path
         assert response.headers["content-type"].startswith("application/problem+json")

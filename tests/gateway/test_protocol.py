@@ -65,8 +65,10 @@ def test_half_sent_headers_get_408(limited: Gateway) -> None:
 def test_a_body_slower_than_the_minimum_rate_gets_408(limited: Gateway) -> None:
     started = time.monotonic()
     with connect(limited) as sock:
-        sock.sendall(f"POST /v1/executions HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
-                     f"Content-Type: application/json\r\nContent-Length: 1000000\r\n\r\n".encode())
+        sock.sendall(
+            f"POST /v1/executions HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
+            f"Content-Type: application/json\r\nContent-Length: 1000000\r\n\r\n".encode()
+        )
         # 1000 bytes every 0.1 s, half the minimum rate, until the gateway answers
         while not select.select([sock], [], [], 0.1)[0] and time.monotonic() - started < LATE_S:
             sock.sendall(b" " * 1000)
@@ -78,11 +80,13 @@ def test_a_body_at_the_minimum_rate_is_read(limited: Gateway) -> None:
     """Twice the minimum rate for 2.5 read timeouts: the request reaches the route (a 422 for its content)."""
     body = b" " * int(2 * MIN_BODY_RATE * READ_TIMEOUT_S * 2.5) + b"{}"
     with connect(limited) as sock:
-        sock.sendall(f"POST /v1/executions HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
-                     f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n".encode())
+        sock.sendall(
+            f"POST /v1/executions HTTP/1.1\r\nHost: test\r\nAuthorization: Bearer {API_KEY}\r\n"
+            f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n".encode()
+        )
         step = int(2 * MIN_BODY_RATE * 0.1)
         for start in range(0, len(body), step):
-            sock.sendall(body[start:start + step])
+            sock.sendall(body[start : start + step])
             time.sleep(0.1)
         code, _, _ = read_response(sock)
     assert code == 422

@@ -32,9 +32,15 @@ def test_a_workers_write_shows_on_the_next_polls(api: httpx.Client, redis: Redis
     records = PlanRecords(redis)
     state = records.get(plan["id"]).jobs["planner-1"]
     for progress in (0.25, 0.5, 0.75):
-        records.set_state(plan["id"], "running", "planning",
-                          jobs=[state.model_copy(update={"status": "running", "progress": progress})])
-        poll_until(api, plan["id"], lambda r: r.json()["stages"][0]["progress"] == progress, FRESH_WITHIN_S)
+        records.set_state(
+            plan["id"],
+            "running",
+            "planning",
+            jobs=[state.model_copy(update={"status": "running", "progress": progress})],
+        )
+        poll_until(
+            api, plan["id"], lambda r, progress=progress: r.json()["stages"][0]["progress"] == progress, FRESH_WITHIN_S
+        )
 
 
 def test_a_deleted_plan_is_gone_at_once(api: httpx.Client, redis: Redis) -> None:

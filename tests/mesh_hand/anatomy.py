@@ -86,9 +86,13 @@ def hand_dimensions(size: HandSize) -> HandDimensions:
     # The middle finger plus the wrist-to-knuckle distance makes the survey's hand length.
     middle_knuckle_mm = REFERENCE_LENGTH_MM - sum(bones["middle"])
     knuckles = {
-        name: np.array([KNUCKLE_X[name] * REFERENCE_BREADTH_MM * breadth_scale,
-                        KNUCKLE_Y[name] * middle_knuckle_mm * length_scale,
-                        KNUCKLE_Z_MM[name] * breadth_scale])
+        name: np.array(
+            [
+                KNUCKLE_X[name] * REFERENCE_BREADTH_MM * breadth_scale,
+                KNUCKLE_Y[name] * middle_knuckle_mm * length_scale,
+                KNUCKLE_Z_MM[name] * breadth_scale,
+            ]
+        )
         for name in FINGER_BONES_MM
     }
     cmc = np.array(THUMB_CMC_MM) * [breadth_scale, length_scale, breadth_scale]
@@ -99,8 +103,11 @@ def hand_dimensions(size: HandSize) -> HandDimensions:
         knuckles=knuckles,
         finger_bones={name: tuple(b * length_scale for b in lengths) for name, lengths in bones.items()},
         thumb_cmc=cmc,
-        thumb_bones=(THUMB_BONES_MM[0] * length_scale, THUMB_BONES_MM[1] * length_scale,
-                     (THUMB_BONES_MM[2] + FINGERTIP_PAD_MM) * length_scale),
+        thumb_bones=(
+            THUMB_BONES_MM[0] * length_scale,
+            THUMB_BONES_MM[1] * length_scale,
+            (THUMB_BONES_MM[2] + FINGERTIP_PAD_MM) * length_scale,
+        ),
         finger_radius={name: r * breadth_scale for name, r in FINGER_RADIUS_MM.items()},
         thumb_radius=THUMB_RADIUS_MM * breadth_scale,
     )

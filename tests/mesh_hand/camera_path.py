@@ -19,8 +19,7 @@ SHAKE_DEG = 0.25
 SHAKE_SMOOTH_FRAMES = 1.5
 
 
-def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, start: Rotation | None = None
-                ) -> Rotation:
+def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, start: Rotation | None = None) -> Rotation:
     """(frames,) camera rotations in S, the first one `start` (identity when None)."""
     turn = np.zeros((frames, 3))
     if motion in ("pan", "shake"):
@@ -29,7 +28,7 @@ def camera_path(motion: CameraMotion, frames: int, rng: np.random.Generator, sta
         direction /= np.linalg.norm(direction)
         amount = np.radians(rng.uniform(*PAN_DEG))
         s = np.linspace(0.0, 1.0, frames)
-        turn += np.outer(amount * (3 * s ** 2 - 2 * s ** 3), direction)
+        turn += np.outer(amount * (3 * s**2 - 2 * s**3), direction)
     if motion == "shake":
         jitter = gaussian_filter1d(rng.normal(0.0, 1.0, (frames, 3)), SHAKE_SMOOTH_FRAMES, axis=0)
         jitter *= np.radians(SHAKE_DEG) / jitter.std(axis=0)

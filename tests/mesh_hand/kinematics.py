@@ -19,15 +19,18 @@ from scipy.spatial.transform import Rotation
 from tests.mesh_hand.anatomy import FINGER_SPLAY_DEG, THUMB_REST_DIRECTION, HandDimensions
 
 FINGERS = ("index", "middle", "ring", "pinky")
-FINGER_KEYPOINTS = {"index": (5, 6, 7, 8), "middle": (9, 10, 11, 12), "ring": (13, 14, 15, 16),
-                    "pinky": (17, 18, 19, 20)}
+FINGER_KEYPOINTS = {
+    "index": (5, 6, 7, 8),
+    "middle": (9, 10, 11, 12),
+    "ring": (13, 14, 15, 16),
+    "pinky": (17, 18, 19, 20),
+}
 """MediaPipe's indices of each finger's MCP, PIP, DIP and tip."""
 THUMB_KEYPOINTS = (1, 2, 3, 4)
 """CMC, MCP, IP and tip."""
 
 FINGER_LIMITS_DEG = {"mcp": (0.0, 90.0), "abduction": (-15.0, 15.0), "pip": (0.0, 100.0), "dip": (0.0, 70.0)}
-THUMB_LIMITS_DEG = {"cmc_flexion": (0.0, 45.0), "cmc_adduction": (-10.0, 25.0), "mcp": (0.0, 50.0),
-                    "ip": (0.0, 80.0)}
+THUMB_LIMITS_DEG = {"cmc_flexion": (0.0, 45.0), "cmc_adduction": (-10.0, 25.0), "mcp": (0.0, 50.0), "ip": (0.0, 80.0)}
 THUMB_FLEXION_DIRECTION = (-0.55, 0.10, 0.83)
 """Where the thumb's bones curl to in the hand frame (unnormalised): across the palm toward its centre."""
 
@@ -59,14 +62,17 @@ class HandPose:
 
     def blend(self, other: "HandPose", t: float) -> "HandPose":
         """The pose a fraction t (0..1) of the way from this one to `other`, joint by joint."""
+
         def mix(a: object, b: object) -> object:
             return type(a)(**{k: (1 - t) * getattr(a, k) + t * getattr(b, k) for k in vars(a)})
+
         return HandPose({n: mix(self.fingers[n], other.fingers[n]) for n in FINGERS}, mix(self.thumb, other.thumb))
 
     def check_limits(self) -> None:
         """Raise ValueError naming the first joint angle outside its anatomical range."""
         for name, limits, angles in [(n, FINGER_LIMITS_DEG, self.fingers[n]) for n in FINGERS] + [
-                ("thumb", THUMB_LIMITS_DEG, self.thumb)]:
+            ("thumb", THUMB_LIMITS_DEG, self.thumb)
+        ]:
             for joint, (low, high) in limits.items():
                 value = getattr(angles, joint)
                 if not low <= value <= high:
@@ -106,9 +112,16 @@ def thumb_base() -> np.ndarray:
     return np.stack([np.cross(y, z), y, z], axis=1)
 
 
-def _chain(name: str, base: np.ndarray, origin: np.ndarray, turns: list[np.ndarray],
-           lengths: tuple[float, float, float], keypoints: np.ndarray, indices: tuple[int, int, int, int],
-           bones: dict[str, np.ndarray]) -> None:
+def _chain(
+    name: str,
+    base: np.ndarray,
+    origin: np.ndarray,
+    turns: list[np.ndarray],
+    lengths: tuple[float, float, float],
+    keypoints: np.ndarray,
+    indices: tuple[int, int, int, int],
+    bones: dict[str, np.ndarray],
+) -> None:
     rotation, point = base, origin
     keypoints[indices[0]] = point
     for k, (turn, length) in enumerate(zip(turns, lengths)):
@@ -126,11 +139,25 @@ def pose_hand(dims: HandDimensions, pose: HandPose) -> HandState:
         a = pose.fingers[name]
         # A positive turn about z moves y toward -x: the pinky side of a right hand, so splay and abduction
         # (positive toward the thumb) turn the other way.
-        _chain(name, _rz(-FINGER_SPLAY_DEG[name]), dims.knuckles[name],
-               [_rz(-a.abduction) @ _rx(a.mcp), _rx(a.pip), _rx(a.dip)], dims.finger_bones[name], keypoints,
-               FINGER_KEYPOINTS[name], bones)
+        _chain(
+            name,
+            _rz(-FINGER_SPLAY_DEG[name]),
+            dims.knuckles[name],
+            [_rz(-a.abduction) @ _rx(a.mcp), _rx(a.pip), _rx(a.dip)],
+            dims.finger_bones[name],
+            keypoints,
+            FINGER_KEYPOINTS[name],
+            bones,
+        )
     t = pose.thumb
-    _chain("thumb", thumb_base(), dims.thumb_cmc,
-           [_rz(t.cmc_adduction) @ _rx(t.cmc_flexion), _rx(t.mcp), _rx(t.ip)], dims.thumb_bones, keypoints,
-           THUMB_KEYPOINTS, bones)
+    _chain(
+        "thumb",
+        thumb_base(),
+        dims.thumb_cmc,
+        [_rz(t.cmc_adduction) @ _rx(t.cmc_flexion), _rx(t.mcp), _rx(t.ip)],
+        dims.thumb_bones,
+        keypoints,
+        THUMB_KEYPOINTS,
+        bones,
+    )
     return HandState(keypoints, bones)

@@ -45,15 +45,18 @@ class Surface:
     @staticmethod
     def join(parts: list["Surface"]) -> "Surface":
         offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
-        return Surface(np.concatenate([p.vertices for p in parts]),
-                       np.concatenate([p.faces + o for p, o in zip(parts, offsets)]),
-                       np.concatenate([p.normals for p in parts]),
-                       np.concatenate([p.materials for p in parts]))
+        return Surface(
+            np.concatenate([p.vertices for p in parts]),
+            np.concatenate([p.faces + o for p, o in zip(parts, offsets)]),
+            np.concatenate([p.normals for p in parts]),
+            np.concatenate([p.materials for p in parts]),
+        )
 
 
 def _surface(mesh: trimesh.Trimesh, materials: np.ndarray) -> Surface:
-    return Surface(np.asarray(mesh.vertices, float), np.asarray(mesh.faces), np.asarray(mesh.vertex_normals, float),
-                   materials)
+    return Surface(
+        np.asarray(mesh.vertices, float), np.asarray(mesh.faces), np.asarray(mesh.vertex_normals, float), materials
+    )
 
 
 def _skin(palmar: np.ndarray) -> np.ndarray:
@@ -65,8 +68,9 @@ def bone_mesh(length: float, r0: float, r1: float, flatten: float = 0.85) -> tri
     by `flatten`."""
     a = np.linspace(-np.pi / 2, 0, 7)
     b = np.linspace(0, np.pi / 2, 7)[1:]
-    profile = np.concatenate([np.column_stack([r0 * np.cos(a), r0 * np.sin(a)]),
-                              np.column_stack([r1 * np.cos(b), length + r1 * np.sin(b)])])
+    profile = np.concatenate(
+        [np.column_stack([r0 * np.cos(a), r0 * np.sin(a)]), np.column_stack([r1 * np.cos(b), length + r1 * np.sin(b)])]
+    )
     profile[0, 0] = profile[-1, 0] = 0.0
     mesh = trimesh.creation.revolve(profile, sections=SECTIONS)
     # revolve's axis is z: turn it onto y (x stays, z = -old y) and flatten the new z.
@@ -100,9 +104,11 @@ def palm_mesh(dims: HandDimensions) -> Surface:
     """The palm in the hand frame: from the wrist's oval to the knuckles, thickest under the middle knuckle."""
     b = dims.breadth
     reach = dims.knuckles["middle"][1]
-    rings = [_ellipse(np.array([0.02 * b, 0.0, 0.02 * b]), 0.31 * b, 0.19 * b),
-             _ellipse(np.array([0.02 * b, 0.3 * reach, 0.03 * b]), 0.42 * b, 0.2 * b),
-             _ellipse(np.array([0.0, 0.65 * reach, 0.03 * b]), 0.47 * b, 0.19 * b)]
+    rings = [
+        _ellipse(np.array([0.02 * b, 0.0, 0.02 * b]), 0.31 * b, 0.19 * b),
+        _ellipse(np.array([0.02 * b, 0.3 * reach, 0.03 * b]), 0.42 * b, 0.2 * b),
+        _ellipse(np.array([0.0, 0.65 * reach, 0.03 * b]), 0.47 * b, 0.19 * b),
+    ]
     knuckles = [_sphere_points(dims.knuckles[n], 1.15 * dims.finger_radius[n]) for n in FINGERS]
     mesh = trimesh.convex.convex_hull(np.concatenate(rings + knuckles))
     return _surface(mesh, _skin(mesh.triangles_center[:, 2] > 0.06 * b))
@@ -114,9 +120,13 @@ def thenar_mesh(dims: HandDimensions, state: HandState) -> Surface:
     b = dims.breadth
     thumb = state.bones["thumb1"]
     along = thumb[:3, 3] + thumb[:3, 1] * np.array([[0.15], [0.55]]) * dims.thumb_bones[0]
-    points = np.concatenate([_sphere_points(p, 1.05 * dims.thumb_radius) for p in along] + [
-        _sphere_points(np.array([0.2 * b, 0.12 * dims.length, 0.06 * b]), 0.17 * b),
-        _sphere_points(dims.knuckles["index"] + [-0.05 * b, -0.12 * b, 0.06 * b], 0.12 * b)])
+    points = np.concatenate(
+        [_sphere_points(p, 1.05 * dims.thumb_radius) for p in along]
+        + [
+            _sphere_points(np.array([0.2 * b, 0.12 * dims.length, 0.06 * b]), 0.17 * b),
+            _sphere_points(dims.knuckles["index"] + [-0.05 * b, -0.12 * b, 0.06 * b], 0.12 * b),
+        ]
+    )
     hull = trimesh.convex.convex_hull(points)
     return _surface(hull, np.full(len(hull.faces), Material.PALMAR_SKIN))
 

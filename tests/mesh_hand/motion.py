@@ -21,15 +21,21 @@ APPROACHES: tuple[Approach, ...] = ("from_left", "from_right", "from_far_left", 
 camera."""
 
 F, T = FingerAngles, ThumbAngles
-OPEN = HandPose({"index": F(8, 4, 12, 6), "middle": F(10, 0, 14, 8), "ring": F(12, -3, 16, 8),
-                 "pinky": F(14, -6, 18, 10)}, T(5, 0, 5, 5))
+OPEN = HandPose(
+    {"index": F(8, 4, 12, 6), "middle": F(10, 0, 14, 8), "ring": F(12, -3, 16, 8), "pinky": F(14, -6, 18, 10)},
+    T(5, 0, 5, 5),
+)
 """A relaxed open hand: fingers slightly bent and fanned."""
-CLOSED_NARROW = HandPose({"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30),
-                          "pinky": F(48, -4, 52, 30)}, T(15, 0, 25, 40))
+CLOSED_NARROW = HandPose(
+    {"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30), "pinky": F(48, -4, 52, 30)},
+    T(15, 0, 25, 40),
+)
 """Thumb and index pinching an object about 3.5 cm wide (50th percentile hand); the other fingers follow the
 index part of the way."""
-CLOSED_WIDE = HandPose({"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30),
-                        "pinky": F(48, -4, 52, 30)}, T(25, 0, 25, 40))
+CLOSED_WIDE = HandPose(
+    {"index": F(40, 0, 50, 30), "middle": F(42, 0, 48, 30), "ring": F(45, -2, 50, 30), "pinky": F(48, -4, 52, 30)},
+    T(25, 0, 25, 40),
+)
 """The same grip around an object about 4.7 cm wide."""
 
 ROLL_RANGE_DEG = (-30.0, 90.0)
@@ -86,21 +92,25 @@ class HandPath:
 def min_jerk(t: np.ndarray) -> np.ndarray:
     """The minimum-jerk profile from 0 to 1 for t in 0..1 (clipped outside)."""
     t = np.clip(t, 0.0, 1.0)
-    return t ** 3 * (10 - 15 * t + 6 * t ** 2)
+    return t**3 * (10 - 15 * t + 6 * t**2)
 
 
 def _ramp(start: float, frames: float) -> np.ndarray:
     return min_jerk((np.arange(FRAMES) - start) / frames)
 
 
-def grasp_rotation(table: Table, approach: Approach, pitch_deg: float, view: np.ndarray, roll_offset_deg: float
-                   ) -> Rotation:
+def grasp_rotation(
+    table: Table, approach: Approach, pitch_deg: float, view: np.ndarray, roll_offset_deg: float
+) -> Rotation:
     """Hand frame in S at the grasp: fingers along the approach, pitched down by `pitch_deg`, and rolled about
     them so that the back of the hand faces the camera looking along `view` (unit, S), give or take
     `roll_offset_deg`, within ROLL_RANGE_DEG of palm down."""
-    heading = {"from_left": table.right, "from_right": -table.right,
-               "from_far_left": (table.right - table.forward) / np.sqrt(2),
-               "from_far_right": (-table.right - table.forward) / np.sqrt(2)}[approach]
+    heading = {
+        "from_left": table.right,
+        "from_right": -table.right,
+        "from_far_left": (table.right - table.forward) / np.sqrt(2),
+        "from_far_right": (-table.right - table.forward) / np.sqrt(2),
+    }[approach]
     pitch = np.radians(pitch_deg)
     y = np.cos(pitch) * heading - np.sin(pitch) * table.up
     z = -table.up - np.dot(-table.up, y) * y
@@ -112,8 +122,14 @@ def grasp_rotation(table: Table, approach: Approach, pitch_deg: float, view: np.
     return Rotation.from_rotvec(np.radians(roll) * y) * Rotation.from_matrix(np.stack([x, y, z], axis=1))
 
 
-def reach_grasp_lift(grasp_wrist: np.ndarray, grasp: Rotation, start_offset: np.ndarray, table: Table,
-                     close_frame: int, rng: np.random.Generator) -> HandPath:
+def reach_grasp_lift(
+    grasp_wrist: np.ndarray,
+    grasp: Rotation,
+    start_offset: np.ndarray,
+    table: Table,
+    close_frame: int,
+    rng: np.random.Generator,
+) -> HandPath:
     """Reach from `grasp_wrist + start_offset` to the grasp, close (fully closed at `close_frame`), hold, lift
     by LIFT_M along the table's up while the wrist turns a little."""
     reach_end = close_frame - CLOSING_FRAMES - 1

@@ -2,8 +2,10 @@
 surfaces over a background image.
 
 Rays are cast only inside the projected bounding box of the surfaces, one per pixel, and `SUPERSAMPLE` x
-`SUPERSAMPLE` per pixel on edges, averaged (anti-aliased edges, as a camera's optics give). Shading: a key light (Lambert with a soft wrap, as skin
-scatters light under its surface, plus a Blinn-Phong highlight) and an ambient term; no cast shadows. Pixel (u, v) is centred at u = fx x / z + cx (shared.geometry.project), camera frame OpenCV.
+`SUPERSAMPLE` per pixel on edges, averaged (anti-aliased edges, as a camera's optics give). Shading: a key light
+(Lambert with a soft wrap, as skin scatters light under its surface, plus a Blinn-Phong highlight) and an ambient
+term; no cast shadows. Pixel (u, v) is centred at u = fx x / z + cx (shared.geometry.project), camera frame
+OpenCV.
 """
 
 from dataclasses import dataclass
@@ -49,8 +51,9 @@ class Frame:
 
 
 def _to_srgb(linear: np.ndarray) -> np.ndarray:
-    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(np.clip(linear, 0.0031308, None), 1 / 2.4)
-                    - 0.055)
+    return np.where(
+        linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(np.clip(linear, 0.0031308, None), 1 / 2.4) - 0.055
+    )
 
 
 LUT_STEPS = 4095
@@ -87,8 +90,11 @@ def _shade(scene: Surface, look: Look, tri: np.ndarray, bary: np.ndarray, view: 
     half = to_light - view
     half /= np.linalg.norm(half, axis=1, keepdims=True)
     material = scene.materials[tri]
-    highlight = (np.clip(np.einsum("ni,ni->n", normal, half), 0, None) ** look.shininess[material]
-                 * look.specular[material] * (lit > 0))
+    highlight = (
+        np.clip(np.einsum("ni,ni->n", normal, half), 0, None) ** look.shininess[material]
+        * look.specular[material]
+        * (lit > 0)
+    )
     return look.albedo[material] * (look.ambient + (1 - look.ambient) * diffuse)[:, None] + highlight[:, None]
 
 
@@ -97,8 +103,9 @@ class _Caster:
 
     def __init__(self, scene: Surface) -> None:
         self._scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(scene=self._scene, vertices=scene.vertices.astype(np.float32),
-                     indices=scene.faces.astype(np.int32))
+        TriangleMesh(
+            scene=self._scene, vertices=scene.vertices.astype(np.float32), indices=scene.faces.astype(np.int32)
+        )
 
     def first(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per ray (N, 3, unit): the first triangle hit (-1 for none), its barycentric coordinates (N, 3) and the
@@ -135,7 +142,7 @@ def _coarse_mask(caster: _Caster, k: Intrinsics, grid_u: np.ndarray, grid_v: np.
     coarse_u, coarse_v = grid_u[::COARSE_PX, ::COARSE_PX], grid_v[::COARSE_PX, ::COARSE_PX]
     hit = caster.any(_rays(k, coarse_u.ravel(), coarse_v.ravel()))
     near = cv2.dilate(hit.reshape(coarse_u.shape).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    return near.repeat(COARSE_PX, axis=0).repeat(COARSE_PX, axis=1)[:grid_u.shape[0], :grid_u.shape[1]]
+    return near.repeat(COARSE_PX, axis=0).repeat(COARSE_PX, axis=1)[: grid_u.shape[0], : grid_u.shape[1]]
 
 
 def render(scene: Surface, hand_faces: int, k: Intrinsics, background: np.ndarray, look: Look) -> Frame:
@@ -167,9 +174,9 @@ def render(scene: Surface, hand_faces: int, k: Intrinsics, background: np.ndarra
         du, dv = (a.ravel() for a in np.meshgrid(offsets, offsets))
         sub_dirs = _rays(k, (grid_u.ravel()[edge][:, None] + du).ravel(), (grid_v.ravel()[edge][:, None] + dv).ravel())
         sub_tri, sub_bary, _ = caster.first(sub_dirs)
-        samples = np.repeat(window[edge], SUPERSAMPLE ** 2, axis=0)
+        samples = np.repeat(window[edge], SUPERSAMPLE**2, axis=0)
         hit = sub_tri >= 0
         samples[hit] = _shade(scene, look, sub_tri[hit], sub_bary[hit], sub_dirs[hit])
-        window[edge] = samples.reshape(-1, SUPERSAMPLE ** 2, 3).mean(axis=1)
+        window[edge] = samples.reshape(-1, SUPERSAMPLE**2, 3).mean(axis=1)
         image[v0:v1, u0:u1] = window.reshape(h, w, 3)
     return Frame(SRGB_LUT[np.round(np.clip(image, 0, 1) * LUT_STEPS).astype(np.int32)], hand_depth)

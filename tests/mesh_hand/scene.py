@@ -21,13 +21,24 @@ from tests.mesh_hand.renderer import Look, to_linear
 TABLETOP = Path(__file__).resolve().parents[2] / "examples" / "tabletop.png"
 MARGIN_PX = 64
 
-SKIN_TONES_SRGB = np.array([
-    (241, 209, 187), (226, 180, 150), (205, 150, 115), (170, 112, 78), (128, 80, 55), (88, 56, 40),
-]) / 255
+SKIN_TONES_SRGB = (
+    np.array(
+        [
+            (241, 209, 187),
+            (226, 180, 150),
+            (205, 150, 115),
+            (170, 112, 78),
+            (128, 80, 55),
+            (88, 56, 40),
+        ]
+    )
+    / 255
+)
 PALM_SRGB = np.array((236, 190, 170)) / 255
 NAIL_SRGB = np.array((238, 212, 205)) / 255
-OBJECT_SRGB = np.array([(200, 40, 35), (40, 90, 190), (60, 150, 70), (230, 190, 40), (235, 235, 230),
-                        (150, 100, 60)]) / 255
+OBJECT_SRGB = (
+    np.array([(200, 40, 35), (40, 90, 190), (60, 150, 70), (230, 190, 40), (235, 235, 230), (150, 100, 60)]) / 255
+)
 
 
 def _noise(rng: np.random.Generator, shape: tuple[int, int], cells: int) -> np.ndarray:
@@ -42,7 +53,7 @@ def _tabletop(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
     height, width = image.shape[:2]
     crop_h, crop_w = int(height / zoom), int(width / zoom)
     top, left = rng.integers(0, height - crop_h + 1), rng.integers(0, width - crop_w + 1)
-    crop = image[top:top + crop_h, left:left + crop_w]
+    crop = image[top : top + crop_h, left : left + crop_w]
     if rng.random() < 0.5:
         crop = crop[:, ::-1]
     tint = rng.uniform(0.8, 1.15, 3)
@@ -86,8 +97,13 @@ def view_background(texture: np.ndarray, k: Intrinsics, camera: Rotation, width:
     km = np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1.0]])
     shift = np.array([[1, 0, MARGIN_PX], [0, 1, MARGIN_PX], [0, 0, 1.0]])
     to_texture = shift @ km @ camera.as_matrix() @ np.linalg.inv(km)
-    return cv2.warpPerspective(texture.astype(np.float32), to_texture, (width, height),
-                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
+    return cv2.warpPerspective(
+        texture.astype(np.float32),
+        to_texture,
+        (width, height),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REFLECT,
+    )
 
 
 def look(rng: np.random.Generator, light_in_s: np.ndarray) -> Look:
@@ -98,9 +114,14 @@ def look(rng: np.random.Generator, light_in_s: np.ndarray) -> Look:
     nail = skin + (NAIL_SRGB - skin) * 0.55
     # Rows in Material's order.
     albedo = to_linear(np.stack([skin, palm, nail, OBJECT_SRGB[rng.integers(len(OBJECT_SRGB))]]))
-    return Look(albedo=albedo, shininess=np.array([18.0, 12.0, 60.0, 30.0]),
-                specular=np.array([0.06, 0.04, 0.25, 0.15]), light=light_in_s, ambient=rng.uniform(0.25, 0.4),
-                wrap=0.3)
+    return Look(
+        albedo=albedo,
+        shininess=np.array([18.0, 12.0, 60.0, 30.0]),
+        specular=np.array([0.06, 0.04, 0.25, 0.15]),
+        light=light_in_s,
+        ambient=rng.uniform(0.25, 0.4),
+        wrap=0.3,
+    )
 
 
 def light_direction(rng: np.random.Generator, up: np.ndarray) -> np.ndarray:
@@ -134,5 +155,9 @@ def held_object(rng: np.random.Generator, width: float) -> HeldObject:
         side = np.abs(normals[:, 2]) < 0.5
         radial = mesh.vertices[side] * [1, 1, 0]
         normals[side] = radial / np.linalg.norm(radial, axis=1, keepdims=True)
-    return HeldObject(Surface(np.asarray(mesh.vertices, float), np.asarray(mesh.faces), normals,
-                              np.full(len(mesh.faces), Material.OBJECT)), kind)
+    return HeldObject(
+        Surface(
+            np.asarray(mesh.vertices, float), np.asarray(mesh.faces), normals, np.full(len(mesh.faces), Material.OBJECT)
+        ),
+        kind,
+    )

@@ -73,8 +73,9 @@ class Layout:
 
 def _project(points: np.ndarray) -> np.ndarray:
     k = MESH_INTRINSICS
-    return np.stack([k.fx * points[..., 0] / points[..., 2] + k.cx, k.fy * points[..., 1] / points[..., 2] + k.cy],
-                    axis=-1)
+    return np.stack(
+        [k.fx * points[..., 0] / points[..., 2] + k.cx, k.fy * points[..., 1] / points[..., 2] + k.cy], axis=-1
+    )
 
 
 def _layout(rng: np.random.Generator, dims: HandDimensions, approach: Approach) -> Layout:
@@ -85,12 +86,15 @@ def _layout(rng: np.random.Generator, dims: HandDimensions, approach: Approach) 
     depth = rng.uniform(0.4, 0.5)
     # The hand trails its approach, and its fingers hang below the pinch when they come from the left (the back
     # of a right hand faces the camera there), above it from the right: the pinch sits where all of that fits.
-    u_lean, v_mid = {"from_left": (1.0, 285), "from_right": (-1.0, 330), "from_far_left": (0.5, 300),
-                     "from_far_right": (-0.5, 320)}[approach]
+    u_lean, v_mid = {
+        "from_left": (1.0, 285),
+        "from_right": (-1.0, 330),
+        "from_far_left": (0.5, 300),
+        "from_far_right": (-0.5, 320),
+    }[approach]
     u, v = WIDTH / 2 + u_lean * 100 + rng.uniform(-50, 50), v_mid + rng.uniform(-20, 20)
     target = depth * np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
-    grasp = grasp_rotation(table, approach, rng.uniform(15, 35), target / np.linalg.norm(target),
-                           rng.uniform(-25, 25))
+    grasp = grasp_rotation(table, approach, rng.uniform(15, 35), target / np.linalg.norm(target), rng.uniform(-25, 25))
     middle = (pinch[4] + pinch[8]) / 2
     grasp_wrist = target - grasp.apply(middle)
     heading = grasp.apply([0, 1, 0]) * [1, 0, 1]
@@ -109,8 +113,17 @@ def _layout(rng: np.random.Generator, dims: HandDimensions, approach: Approach) 
     object_s[:3, :3], object_s[:3, 3] = np.stack([x, np.cross(z, x), z], axis=1), target
     hand_s = stage1.matrices()[close_frame]
     width = np.linalg.norm(pinch[8] - pinch[4]) - 2 * PINCH_CLEARANCE * dims.finger_radius["index"]
-    return Layout(approach, table, closed, stage1, stage2, np.linalg.inv(hand_s) @ object_s, held_object(rng, width),
-                  close_frame, open_frame)
+    return Layout(
+        approach,
+        table,
+        closed,
+        stage1,
+        stage2,
+        np.linalg.inv(hand_s) @ object_s,
+        held_object(rng, width),
+        close_frame,
+        open_frame,
+    )
 
 
 def _in_view(dims: HandDimensions, layout: Layout, cameras: Rotation) -> bool:
@@ -118,8 +131,11 @@ def _in_view(dims: HandDimensions, layout: Layout, cameras: Rotation) -> bool:
         for i, (pose, hand) in enumerate(zip(path.poses(layout.closed), path.matrices())):
             k = pose_hand(dims, pose).keypoints @ hand[:3, :3].T + hand[:3, 3]
             uv = _project(cameras[offset + i].inv().apply(k))
-            if (uv.min() < IN_VIEW_MARGIN_PX or uv[:, 0].max() > WIDTH - IN_VIEW_MARGIN_PX
-                    or uv[:, 1].max() > HEIGHT - IN_VIEW_MARGIN_PX):
+            if (
+                uv.min() < IN_VIEW_MARGIN_PX
+                or uv[:, 0].max() > WIDTH - IN_VIEW_MARGIN_PX
+                or uv[:, 1].max() > HEIGHT - IN_VIEW_MARGIN_PX
+            ):
                 return False
     return True
 
@@ -136,8 +152,16 @@ def _object_poses(layout: Layout, stage: int) -> np.ndarray:
     return np.array([held[i] if i < layout.open_frame else rest for i in range(FRAMES)])
 
 
-def _render_stage(seed: int, dims: HandDimensions, meshes: HandMeshes, layout: Layout, stage: int, cameras: Rotation,
-                  texture: np.ndarray, scene_look: Look) -> StubStage:
+def _render_stage(
+    seed: int,
+    dims: HandDimensions,
+    meshes: HandMeshes,
+    layout: Layout,
+    stage: int,
+    cameras: Rotation,
+    texture: np.ndarray,
+    scene_look: Look,
+) -> StubStage:
     path = layout.stage1 if stage == 1 else layout.stage2
     objects = _object_poses(layout, stage)
     frames, keypoints, depth = [], [], None
@@ -149,13 +173,27 @@ def _render_stage(seed: int, dims: HandDimensions, meshes: HandMeshes, layout: L
         hand_surface = posed_hand(meshes, dims, state, to_camera @ hand)
         scene = Surface.join([hand_surface, layout.held.surface.moved(to_camera @ objects[i])])
         view = view_background(texture, MESH_INTRINSICS, cameras[i], WIDTH, HEIGHT)
-        frame = render(scene, len(hand_surface.faces), MESH_INTRINSICS, view,
-                       replace(scene_look, light=cameras[i].inv().apply(scene_look.light)))
+        frame = render(
+            scene,
+            len(hand_surface.faces),
+            MESH_INTRINSICS,
+            view,
+            replace(scene_look, light=cameras[i].inv().apply(scene_look.light)),
+        )
         frames.append(frame.rgb)
         if i == 0:
             depth = frame.hand_depth
-    truth = hand_truth(stage, FPS, WIDTH, HEIGHT, MESH_INTRINSICS, np.stack(keypoints), cameras, path.closure,
-                       f"mesh-hand/{'reach-grasp-lift' if stage == 1 else 'place-release'}/{layout.approach}/{layout.held.kind}")
+    truth = hand_truth(
+        stage,
+        FPS,
+        WIDTH,
+        HEIGHT,
+        MESH_INTRINSICS,
+        np.stack(keypoints),
+        cameras,
+        path.closure,
+        f"mesh-hand/{'reach-grasp-lift' if stage == 1 else 'place-release'}/{layout.approach}/{layout.held.kind}",
+    )
     return StubStage(seed, stage, encode_mp4(np.stack(frames), FPS), truth, depth_png(depth))
 
 
@@ -185,8 +223,12 @@ def render_mesh_stages(seed: int, size: HandSize, with_release: bool) -> list[St
     texture = background(rng, WIDTH, HEIGHT)
     scene_look = look(rng, light_direction(rng, layout.table.up))
     meshes = build_hand_meshes(dims)
-    return [_render_stage(seed, dims, meshes, layout, stage, cameras[(stage - 1) * FRAMES:stage * FRAMES], texture,
-                          scene_look) for stage in ((1, 2) if with_release else (1,))]
+    return [
+        _render_stage(
+            seed, dims, meshes, layout, stage, cameras[(stage - 1) * FRAMES : stage * FRAMES], texture, scene_look
+        )
+        for stage in ((1, 2) if with_release else (1,))
+    ]
 
 
 def _source_hash() -> str:
@@ -210,8 +252,12 @@ def make_mesh_stages(seed: int, size: HandSize = "p50", with_release: bool = Fal
     wanted = (1, 2) if with_release else (1,)
     names = [(folder / f"{n}.truth.json", folder / f"{n}.mp4", folder / f"{n}.depth.png") for n in wanted]
     if all(p.is_file() for triple in names for p in triple):
-        return [StubStage(seed, n, video.read_bytes(), HandTruth.model_validate_json(truth.read_bytes()),
-                          depth.read_bytes()) for n, (truth, video, depth) in zip(wanted, names)]
+        return [
+            StubStage(
+                seed, n, video.read_bytes(), HandTruth.model_validate_json(truth.read_bytes()), depth.read_bytes()
+            )
+            for n, (truth, video, depth) in zip(wanted, names)
+        ]
     stages = render_mesh_stages(seed, size, with_release)
     folder.mkdir(parents=True, exist_ok=True)
     for stage, (truth, video, depth) in zip(stages, names):

@@ -74,7 +74,7 @@ def test_keypoints_project_onto_the_hand_and_depth_matches(stages: list[StubStag
         first = keypoints(stage)[0]
         u, v = np.round(pixels(stage, first)).astype(int).T
         assert hand[v, u].mean() >= 0.9, f"stage {stage.stage}: {np.flatnonzero(~hand[v, u])} off the hand"
-        window = depth[v[0] - 3:v[0] + 4, u[0] - 3:u[0] + 4]
+        window = depth[v[0] - 3 : v[0] + 4, u[0] - 3 : u[0] + 4]
         surface = np.median(window[window > 0])
         assert first[0, 2] - 0.035 < surface < first[0, 2] + 0.005
 
@@ -89,10 +89,10 @@ def test_grasp_frames_match_closure_and_aperture(stages: list[StubStage]) -> Non
         for frame in truth.grasp_close_frames:
             assert closure[frame] == 1 and closure[frame - 1] < 1
             assert aperture[frame] <= aperture.min() + 1e-9
-            assert np.all(np.diff(aperture[frame - CLOSING_FRAMES:frame + 1]) < 0)
+            assert np.all(np.diff(aperture[frame - CLOSING_FRAMES : frame + 1]) < 0)
         for frame in truth.grasp_open_frames:
             assert closure[frame] < 1 and closure[frame - 1] == 1
-            assert np.all(np.diff(aperture[frame - 1:frame + CLOSING_FRAMES]) > 0)
+            assert np.all(np.diff(aperture[frame - 1 : frame + CLOSING_FRAMES]) > 0)
         events += len(truth.grasp_close_frames) + len(truth.grasp_open_frames)
         assert all(0 < f < len(truth.frames) for f in truth.grasp_close_frames + truth.grasp_open_frames)
     assert events == 3

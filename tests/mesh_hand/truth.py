@@ -33,8 +33,17 @@ def grasp_events(closure: np.ndarray) -> tuple[list[int], list[int]]:
     return close, opened
 
 
-def hand_truth(stage: int, fps: float, width: int, height: int, intrinsics: Intrinsics, keypoints_s: np.ndarray,
-               cameras_s: Rotation, closure: np.ndarray, motion: str) -> HandTruth:
+def hand_truth(
+    stage: int,
+    fps: float,
+    width: int,
+    height: int,
+    intrinsics: Intrinsics,
+    keypoints_s: np.ndarray,
+    cameras_s: Rotation,
+    closure: np.ndarray,
+    motion: str,
+) -> HandTruth:
     """The truth of one video from its keypoints (T, 21, 3) and camera rotations (T,) in the scene frame S
     (p_S = R_t p_t) and the closure per frame."""
     to_c0 = cameras_s[0].inv() * cameras_s
@@ -42,13 +51,31 @@ def hand_truth(stage: int, fps: float, width: int, height: int, intrinsics: Intr
     palms = _continuous(Rotation.from_matrix(np.stack([palm_frame(k) for k in keypoints])).as_quat(scalar_first=True))
     cameras = _continuous(to_c0.as_quat(scalar_first=True))
     close, opened = grasp_events(closure)
-    frames = [TruthFrame(index=i, keypoints_cam=k.tolist(), wrist_position=k[WRIST].tolist(),
-                         wrist_quaternion_wxyz=q.tolist(), camera_rotation_wxyz=c.tolist(),
-                         aperture=float(np.linalg.norm(k[THUMB_TIP] - k[INDEX_TIP])), closure=float(s))
-              for i, (k, q, c, s) in enumerate(zip(keypoints, palms, cameras, closure))]
-    return HandTruth(stage=stage, fps=fps, width=width, height=height, intrinsics=intrinsics, hand="right",
-                     grasp_close_frames=close, grasp_open_frames=opened, depth_png=DEPTH_PNG, motion=motion,
-                     frames=frames)
+    frames = [
+        TruthFrame(
+            index=i,
+            keypoints_cam=k.tolist(),
+            wrist_position=k[WRIST].tolist(),
+            wrist_quaternion_wxyz=q.tolist(),
+            camera_rotation_wxyz=c.tolist(),
+            aperture=float(np.linalg.norm(k[THUMB_TIP] - k[INDEX_TIP])),
+            closure=float(s),
+        )
+        for i, (k, q, c, s) in enumerate(zip(keypoints, palms, cameras, closure))
+    ]
+    return HandTruth(
+        stage=stage,
+        fps=fps,
+        width=width,
+        height=height,
+        intrinsics=intrinsics,
+        hand="right",
+        grasp_close_frames=close,
+        grasp_open_frames=opened,
+        depth_png=DEPTH_PNG,
+        motion=motion,
+        frames=frames,
+    )
 
 
 def depth_png(depth_m: np.ndarray) -> bytes:

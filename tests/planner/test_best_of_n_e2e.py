@@ -24,8 +24,14 @@ def client(stack: Stack) -> httpx.Client:
 
 
 def test_two_stage_best_of_three_plan(client: httpx.Client) -> None:
-    submitted = submit(client, ["pick up the cup", "put it down"], samples=str(SAMPLES), seed="5",
-                       history_frames=str(HISTORY), robot="franka_panda")
+    submitted = submit(
+        client,
+        ["pick up the cup", "put it down"],
+        samples=str(SAMPLES),
+        seed="5",
+        history_frames=str(HISTORY),
+        robot="franka_panda",
+    )
     assert submitted["options"]["samples"] == SAMPLES
     plan = wait(client, submitted["id"], timeout_s=400)
     assert plan["status"] == "succeeded", plan["error"]
@@ -56,8 +62,9 @@ def test_two_stage_best_of_three_plan(client: httpx.Client) -> None:
         stage_video = client.get(f"{root}/artifacts/stages/{k}/video.mp4").content
         assert stage_video == videos[stage["chosen"] - 1]
         info = client.get(f"{root}/artifacts/stages/{k}/stage.json").json()
-        assert info["candidate"] == stage["chosen"] and [s["score"] for s in info["candidates"]] == \
-            [s["score"] for s in scores]
+        assert info["candidate"] == stage["chosen"] and [s["score"] for s in info["candidates"]] == [
+            s["score"] for s in scores
+        ]
         chosen_videos.append(decode_frames(stage_video))
     plan_video = decode_frames(client.get(plan["links"]["video"]).content)
     expected = np.concatenate([chosen_videos[0], chosen_videos[1][HISTORY:]])
@@ -71,12 +78,21 @@ def test_two_stage_best_of_three_plan(client: httpx.Client) -> None:
 @pytest.mark.parametrize("value", ["0", "9", "x"])
 def test_bad_samples_are_refused(client: httpx.Client, value: str) -> None:
     before = client.get("/v1/plans").json()["items"]
-    form = client.post("/v1/plans", files=[("image", ("scene.jpg", scene(), "image/jpeg")),
-                                           ("instruction", (None, "pick up the cup")), ("samples", (None, value))])
+    form = client.post(
+        "/v1/plans",
+        files=[
+            ("image", ("scene.jpg", scene(), "image/jpeg")),
+            ("instruction", (None, "pick up the cup")),
+            ("samples", (None, value)),
+        ],
+    )
     assert form.status_code == 422 and form.headers["content-type"] == "application/problem+json"
     assert "samples" in form.text
-    body = {"image": "data:image/png;base64,iVBORw0KGgo=", "instruction": "pick up the cup",
-            "samples": int(value) if value.isdigit() else value}
+    body = {
+        "image": "data:image/png;base64,iVBORw0KGgo=",
+        "instruction": "pick up the cup",
+        "samples": int(value) if value.isdigit() else value,
+    }
     as_json = client.post("/v1/plans", json=body)
     assert as_json.status_code == 422 and "samples" in as_json.text
     assert client.get("/v1/plans").json()["items"] == before

@@ -1,6 +1,8 @@
 """The viewer shows a best-of-N plan's candidates side by side with their scores, the chosen one marked (headless
 Chromium against the session's stack; skipped without Chromium, as tests/browser/ are)."""
 
+# ruff: noqa: F811  (pytest fixtures imported from tests.browser.test_viewer are named as parameters)
+
 import httpx
 from playwright.sync_api import Page
 
@@ -10,8 +12,11 @@ from tests.conftest import API_KEY
 from tests.test_plans_e2e import submit
 
 
-def test_the_viewer_shows_candidates_side_by_side_with_scores(page: Page, stack: Stack,  # noqa: F811
-                                                             client: httpx.Client) -> None:  # noqa: F811
+def test_the_viewer_shows_candidates_side_by_side_with_scores(
+    page: Page,
+    stack: Stack,
+    client: httpx.Client,
+) -> None:
     plan = submit(client, ["pick up the cup"], seed="8", robot="none", samples="2")
     open_plan(page, stack.url, plan["id"], API_KEY)
     page.wait_for_selector("body[data-done=true]", timeout=PLAN_TIMEOUT_MS)

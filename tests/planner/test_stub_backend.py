@@ -34,11 +34,27 @@ def image() -> np.ndarray:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def stage_input(image: np.ndarray, seed: int, stage: int = 1, history: np.ndarray | None = None,
-                state: dict | None = None, intrinsics: Intrinsics = K) -> StageInput:
-    return StageInput(stage=stage, num_stages=2, instruction="pick up the apple", image=image, history=history,
-                      seed=seed, steps=1, text_guidance=0.0, history_guidance=0.0, intrinsics=intrinsics,
-                      previous_state=state or {})
+def stage_input(
+    image: np.ndarray,
+    seed: int,
+    stage: int = 1,
+    history: np.ndarray | None = None,
+    state: dict | None = None,
+    intrinsics: Intrinsics = K,
+) -> StageInput:
+    return StageInput(
+        stage=stage,
+        num_stages=2,
+        instruction="pick up the apple",
+        image=image,
+        history=history,
+        seed=seed,
+        steps=1,
+        text_guidance=0.0,
+        history_guidance=0.0,
+        intrinsics=intrinsics,
+        previous_state=state or {},
+    )
 
 
 def truth_of(out: StageOutput) -> HandTruth:
@@ -94,7 +110,7 @@ def test_outputs_have_the_planner_shapes_and_the_truth_is_consistent(first: Stag
     # An adult hand at arm's length, fully in the image.
     assert 0.085 < np.linalg.norm(points[0, 9] - points[0, 0]) < 0.10
     assert 0.075 < np.linalg.norm(np.diff(points[0, 9:13], axis=0), axis=1).sum() < 0.09
-    assert 0.35 < points[:, 0, 2].min() and points[:, 0, 2].max() < 0.9
+    assert points[:, 0, 2].min() > 0.35 and points[:, 0, 2].max() < 0.9
     uv = pixels(points.reshape(-1, 3))
     assert uv.min() >= 0 and uv[:, 0].max() < WIDTH and uv[:, 1].max() < HEIGHT
 
@@ -107,7 +123,7 @@ def test_the_hand_closes_on_the_object_and_lifts_it(first: StageOutput) -> None:
     assert truth.grasp_open_frames == []
     assert 0.08 <= aperture[0] <= 0.10 and 0.01 <= aperture[closed] <= 0.03
     assert closure[closed] == 1.0 and closure[closed - 1] < 1.0 and np.all(closure[closed:] == 1.0)
-    assert np.all(np.diff(aperture[:closed + 1]) <= 1e-9), "the aperture only narrows until the grasp"
+    assert np.all(np.diff(aperture[: closed + 1]) <= 1e-9), "the aperture only narrows until the grasp"
     wrist = keypoints(truth)[:, 0]
     assert np.dot(wrist[-1] - wrist[closed], UP) > 0.01, "the object is lifted after the grasp"
 
@@ -116,8 +132,11 @@ def test_stage_two_starts_where_stage_one_ended(first: StageOutput, second: Stag
     assert np.array_equal(second.frames[:HISTORY], first.frames[-HISTORY:])
     before, after = truth_of(first), truth_of(second)
     assert np.allclose(keypoints(after)[:HISTORY], keypoints(before)[-HISTORY:], atol=1e-9)
-    assert np.allclose([f.wrist_quaternion_wxyz for f in after.frames[:HISTORY]],
-                       [f.wrist_quaternion_wxyz for f in before.frames[-HISTORY:]], atol=1e-9)
+    assert np.allclose(
+        [f.wrist_quaternion_wxyz for f in after.frames[:HISTORY]],
+        [f.wrist_quaternion_wxyz for f in before.frames[-HISTORY:]],
+        atol=1e-9,
+    )
     steps = np.linalg.norm(np.diff(keypoints(after), axis=0), axis=2).max(axis=1)
     assert steps[HISTORY - 1] < 0.005 and steps.max() < 0.03, "the motion goes on smoothly from the history"
     # The hand held the object at the end of stage 1: stage 2 sets it down and lets go, after the history.
@@ -137,8 +156,9 @@ def test_truth_keypoints_land_on_drawn_skin(image: np.ndarray, first: StageOutpu
         assert np.mean(drawn & skin_like) > 0.98
 
 
-def test_depth_map_covers_the_drawn_hand_at_the_truth_depth(image: np.ndarray, first: StageOutput,
-                                                             second: StageOutput) -> None:
+def test_depth_map_covers_the_drawn_hand_at_the_truth_depth(
+    image: np.ndarray, first: StageOutput, second: StageOutput
+) -> None:
     for out in (first, second):
         depth = cv2.imdecode(np.frombuffer(out.artifacts["depth.png"], np.uint8), cv2.IMREAD_UNCHANGED)
         assert depth.dtype == np.uint16 and depth.shape == (HEIGHT, WIDTH)
@@ -174,8 +194,9 @@ def test_bad_inputs_are_refused(image: np.ndarray, first: StageOutput) -> None:
     with pytest.raises(InvalidInput):
         backend.generate(stage_input(image, 1, 2, first.frames[-1:], {"holding": "yes"}), lambda f: None)
     with pytest.raises(InvalidInput):
-        backend.generate(stage_input(image, 1, 2, np.repeat(first.frames[-1:], 25, axis=0), first.state),
-                         lambda f: None)
+        backend.generate(
+            stage_input(image, 1, 2, np.repeat(first.frames[-1:], 25, axis=0), first.state), lambda f: None
+        )
 
 
 def test_seeds_draw_several_motions_that_stay_in_view() -> None:
@@ -198,15 +219,19 @@ def test_another_camera_keeps_the_hand_in_its_image(image: np.ndarray) -> None:
 
 def _detect(frames: np.ndarray) -> tuple[list[np.ndarray | None], list[str]]:
     """MediaPipe Tasks HandLandmarker (VIDEO mode, as the extractor runs it): keypoints (21, 2) px or None."""
-    options = vision.HandLandmarkerOptions(base_options=BaseOptions(model_asset_path=str(get_settings().hand_model)),
-                                           running_mode=vision.RunningMode.VIDEO, num_hands=1)
+    options = vision.HandLandmarkerOptions(
+        base_options=BaseOptions(model_asset_path=str(get_settings().hand_model)),
+        running_mode=vision.RunningMode.VIDEO,
+        num_hands=1,
+    )
     landmarker = vision.HandLandmarker.create_from_options(options)
     found: list[np.ndarray | None] = []
     labels: list[str] = []
     try:
         for i, frame in enumerate(frames):
             result = landmarker.detect_for_video(
-                mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame)), int(i * 1000 / FPS))
+                mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame)), int(i * 1000 / FPS)
+            )
             if result.hand_landmarks:
                 found.append(np.array([[p.x * WIDTH, p.y * HEIGHT] for p in result.hand_landmarks[0]]))
                 labels.append(result.handedness[0][0].category_name)

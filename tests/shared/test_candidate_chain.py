@@ -8,14 +8,19 @@ def test_candidates_wait_for_their_stage_and_the_next_stage_for_the_choice() -> 
     jobs = plan_chain(2, "franka_panda", samples=2)
     assert [(job.name, job.depends_on) for job in jobs] == [
         ("planner-1", None),
-        ("extractor-1-1", ["planner-1"]), ("executor-1-1", ["extractor-1-1"]),
-        ("extractor-1-2", ["planner-1"]), ("executor-1-2", ["extractor-1-2"]),
+        ("extractor-1-1", ["planner-1"]),
+        ("executor-1-1", ["extractor-1-1"]),
+        ("extractor-1-2", ["planner-1"]),
+        ("executor-1-2", ["extractor-1-2"]),
         ("select-1", ["executor-1-1", "executor-1-2"]),
         ("planner-2", None),
-        ("extractor-2-1", ["planner-2"]), ("executor-2-1", ["extractor-2-1"]),
-        ("extractor-2-2", ["planner-2"]), ("executor-2-2", ["extractor-2-2"]),
+        ("extractor-2-1", ["planner-2"]),
+        ("executor-2-1", ["extractor-2-1"]),
+        ("extractor-2-2", ["planner-2"]),
+        ("executor-2-2", ["extractor-2-2"]),
         ("select-2", ["executor-2-1", "executor-2-2"]),
-        ("extractor", None), ("executor", None),
+        ("extractor", None),
+        ("executor", None),
     ]
     assert {job.queue for job in jobs if job.name.startswith(("extractor-", "select-"))} == {"extractor"}
     assert [job.candidate for job in jobs if job.name.startswith("extractor-1-")] == [1, 2]
@@ -24,8 +29,14 @@ def test_candidates_wait_for_their_stage_and_the_next_stage_for_the_choice() -> 
 def test_one_sample_keeps_the_plain_chain_and_no_robot_skips_candidate_execution() -> None:
     assert [job.name for job in plan_chain(2, "none")] == ["planner-1", "planner-2", "extractor"]
     jobs = plan_chain(1, "none", samples=3)
-    assert [job.name for job in jobs] == ["planner-1", "extractor-1-1", "extractor-1-2", "extractor-1-3",
-                                          "select-1", "extractor"]
+    assert [job.name for job in jobs] == [
+        "planner-1",
+        "extractor-1-1",
+        "extractor-1-2",
+        "extractor-1-3",
+        "select-1",
+        "extractor",
+    ]
     assert jobs[4].depends_on == ["extractor-1-1", "extractor-1-2", "extractor-1-3"]
 
 

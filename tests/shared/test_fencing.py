@@ -28,8 +28,14 @@ def attempt(records: PlanRecords, store: LocalStore, plan_id: str) -> JobContext
 
 @pytest.fixture
 def plan(redis: Redis, settings: Settings) -> tuple[PlanRecords, LocalStore, str]:
-    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x"], options=PlanOptions(),
-                    jobs=[JobRef(name="planner-1", queue="planner", func="unused", stage=1)])
+    spec = PlanSpec(
+        id=new_id("pl"),
+        owner="o",
+        created_at=now(),
+        instructions=["x"],
+        options=PlanOptions(),
+        jobs=[JobRef(name="planner-1", queue="planner", func="unused", stage=1)],
+    )
     records, store = PlanRecords(redis), open_store(settings.store)
     store.put(spec.id, "input.png", b"png")
     records.create(spec, artifacts=["input.png"])
@@ -44,8 +50,12 @@ def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[Pl
     second = attempt(records, store, plan_id)
     assert second.start("stub") and second.fence.attempt == 2
     before = records.redis.hgetall(f"lvp:plan:{plan_id}")
-    for write in (lambda: first.progress(0.5), lambda: first.put(VIDEO, b"stale"), first.succeed,
-                  lambda: first.end("failed")):
+    for write in (
+        lambda: first.progress(0.5),
+        lambda: first.put(VIDEO, b"stale"),
+        first.succeed,
+        lambda: first.end("failed"),
+    ):
         with pytest.raises(Superseded):
             write()
     assert records.redis.hgetall(f"lvp:plan:{plan_id}") == before
@@ -61,7 +71,8 @@ def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[Pl
 
 
 def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
-        plan: tuple[PlanRecords, LocalStore, str]) -> None:
+    plan: tuple[PlanRecords, LocalStore, str],
+) -> None:
     records, store, plan_id = plan
     only = attempt(records, store, plan_id)
     assert only.start("stub")
@@ -73,16 +84,25 @@ def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
     assert records.attempt(plan_id, "planner-1") == 1
 
 
-def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch,
-                                         request: pytest.FixtureRequest) -> None:
+def test_a_job_delivered_twice_runs_once(
+    redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest
+) -> None:
     """Two reapers retrying the same abandoned job enqueue it twice; the second delivery must not run it again
     (the extractor of issue 14 ran a third time beside the executor and rewrote trajectory.json)."""
     monkeypatch.setenv("LVP_STORE", settings.store)  # where the job, run in this process, writes
     get_settings.cache_clear()
     request.addfinalizer(get_settings.cache_clear)
-    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x"], options=PlanOptions(),
-                    jobs=[JobRef(name="extractor", queue="extractor", func="tests.shared.put_job.run"),
-                          JobRef(name="executor", queue="executor", func="tests.shared.put_job.run")])
+    spec = PlanSpec(
+        id=new_id("pl"),
+        owner="o",
+        created_at=now(),
+        instructions=["x"],
+        options=PlanOptions(),
+        jobs=[
+            JobRef(name="extractor", queue="extractor", func="tests.shared.put_job.run"),
+            JobRef(name="executor", queue="executor", func="tests.shared.put_job.run"),
+        ],
+    )
     records, store = PlanRecords(redis), open_store(settings.store)
     records.create(spec, artifacts=[])
     enqueue_chain(redis, spec, settings)
@@ -92,8 +112,9 @@ def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings, monke
     assert before is not None and before.jobs["extractor"].status == "succeeded"
     written = (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json"))
 
-    extractor.enqueue_job(Job.fetch(rq_job_id(spec.id, spec.jobs[0]), connection=redis,
-                                    serializer=extractor.serializer))
+    extractor.enqueue_job(
+        Job.fetch(rq_job_id(spec.id, spec.jobs[0]), connection=redis, serializer=extractor.serializer)
+    )
     HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer).work(burst=True)
     after = records.get(spec.id)
     assert after is not None and after.jobs["extractor"] == before.jobs["extractor"]

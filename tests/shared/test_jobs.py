@@ -12,13 +12,19 @@ from shared.settings import Settings
 from shared.worker import HeartbeatWorker
 
 
-def test_stage_over_its_time_limit_fails_the_plan(redis: Redis, settings: Settings, monkeypatch,
-                                                   tmp_path: Path) -> None:
+def test_stage_over_its_time_limit_fails_the_plan(
+    redis: Redis, settings: Settings, monkeypatch, tmp_path: Path
+) -> None:
     settings = settings.model_copy(update={"stage_timeout_s": 1, "job_retries": 0})
     monkeypatch.setenv("LVP_STORE", settings.store)
-    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["x", "y"], options=PlanOptions(),
-                    jobs=[JobRef(name=f"planner-{k}", queue="planner", func="tests.shared.slow_job.run", stage=k)
-                          for k in (1, 2)])
+    spec = PlanSpec(
+        id=new_id("pl"),
+        owner="o",
+        created_at=now(),
+        instructions=["x", "y"],
+        options=PlanOptions(),
+        jobs=[JobRef(name=f"planner-{k}", queue="planner", func="tests.shared.slow_job.run", stage=k) for k in (1, 2)],
+    )
     records = PlanRecords(redis)
     records.create(spec, artifacts=[])
     enqueue_chain(redis, spec, settings)

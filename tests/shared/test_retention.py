@@ -14,8 +14,14 @@ from shared.store import LocalStore
 
 
 def make_plan(records: PlanRecords, store: LocalStore, plan_id: str) -> None:
-    spec = PlanSpec(id=plan_id, owner="o", created_at=created_at(plan_id), instructions=["x"],
-                    options=PlanOptions(), jobs=plan_chain(1, "none"))
+    spec = PlanSpec(
+        id=plan_id,
+        owner="o",
+        created_at=created_at(plan_id),
+        instructions=["x"],
+        options=PlanOptions(),
+        jobs=plan_chain(1, "none"),
+    )
     records.create(spec, artifacts=["input.png"])
     store.put(plan_id, "input.png", b"png")
 

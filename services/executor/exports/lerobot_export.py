@@ -11,6 +11,7 @@ video). One row per video frame, at the video's fps:
 import io
 import json
 import tarfile
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -33,15 +34,15 @@ def state_names(plan: PlanData) -> list[str]:
     return [*commands.joint_names, *(f"{m}_command" for m in commands.end_effector.motor_names)]
 
 
-def _vector(dim: int, names: list[str]) -> dict:
+def _vector(dim: int, names: list[str]) -> dict[str, Any]:
     return {"dtype": "float32", "shape": [dim], "names": names}
 
 
-def _scalar(dtype: str) -> dict:
+def _scalar(dtype: str) -> dict[str, Any]:
     return {"dtype": dtype, "shape": [1], "names": None}
 
 
-def _info(plan: PlanData, names: list[str]) -> dict:
+def _info(plan: PlanData, names: list[str]) -> dict[str, Any]:
     t = plan.trajectory
     height, width = plan.frames.shape[1:3]
     return {
@@ -64,9 +65,16 @@ def _info(plan: PlanData, names: list[str]) -> dict:
                 "dtype": "video",
                 "shape": [height, width, 3],
                 "names": ["height", "width", "channels"],
-                "info": {"video.height": height, "video.width": width, "video.codec": "h264",
-                         "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": t.fps,
-                         "video.channels": 3, "has_audio": False},
+                "info": {
+                    "video.height": height,
+                    "video.width": width,
+                    "video.codec": "h264",
+                    "video.pix_fmt": "yuv420p",
+                    "video.is_depth_map": False,
+                    "video.fps": t.fps,
+                    "video.channels": 3,
+                    "has_audio": False,
+                },
             },
             "timestamp": _scalar("float32"),
             "frame_index": _scalar("int64"),
@@ -77,9 +85,14 @@ def _info(plan: PlanData, names: list[str]) -> dict:
     }
 
 
-def _stats(values: np.ndarray) -> dict:
-    return {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist(),
-            "mean": values.mean(axis=0).tolist(), "std": values.std(axis=0).tolist(), "count": [len(values)]}
+def _stats(values: np.ndarray) -> dict[str, Any]:
+    return {
+        "min": values.min(axis=0).tolist(),
+        "max": values.max(axis=0).tolist(),
+        "mean": values.mean(axis=0).tolist(),
+        "std": values.std(axis=0).tolist(),
+        "count": [len(values)],
+    }
 
 
 def _parquet(table: pa.Table) -> bytes:
@@ -100,34 +113,42 @@ def dataset_files(plan: PlanData, task: str) -> dict[str, bytes]:
     n = len(state)
     timestamps = plan.frame_times - plan.frame_times[0]
     frame_index = np.arange(n, dtype=np.int64)
-    data = pa.table({
-        "observation.state": _vectors(state),
-        "action": _vectors(action),
-        "timestamp": pa.array(timestamps.astype(np.float32)),
-        "frame_index": pa.array(frame_index),
-        "episode_index": pa.array(np.zeros(n, dtype=np.int64)),
-        "index": pa.array(frame_index),
-        "task_index": pa.array(np.zeros(n, dtype=np.int64)),
-    })
-    episodes = pa.table({
-        "episode_index": pa.array([0], pa.int64()),
-        "tasks": pa.array([[task]], pa.list_(pa.string())),
-        "length": pa.array([n], pa.int64()),
-        "data/chunk_index": pa.array([0], pa.int64()),
-        "data/file_index": pa.array([0], pa.int64()),
-        "dataset_from_index": pa.array([0], pa.int64()),
-        "dataset_to_index": pa.array([n], pa.int64()),
-        f"videos/{VIDEO_KEY}/chunk_index": pa.array([0], pa.int64()),
-        f"videos/{VIDEO_KEY}/file_index": pa.array([0], pa.int64()),
-        f"videos/{VIDEO_KEY}/from_timestamp": pa.array([0.0], pa.float64()),
-        f"videos/{VIDEO_KEY}/to_timestamp": pa.array([n / plan.trajectory.fps], pa.float64()),
-        "meta/episodes/chunk_index": pa.array([0], pa.int64()),
-        "meta/episodes/file_index": pa.array([0], pa.int64()),
-    })
+    data = pa.table(
+        {
+            "observation.state": _vectors(state),
+            "action": _vectors(action),
+            "timestamp": pa.array(timestamps.astype(np.float32)),
+            "frame_index": pa.array(frame_index),
+            "episode_index": pa.array(np.zeros(n, dtype=np.int64)),
+            "index": pa.array(frame_index),
+            "task_index": pa.array(np.zeros(n, dtype=np.int64)),
+        }
+    )
+    episodes = pa.table(
+        {
+            "episode_index": pa.array([0], pa.int64()),
+            "tasks": pa.array([[task]], pa.list_(pa.string())),
+            "length": pa.array([n], pa.int64()),
+            "data/chunk_index": pa.array([0], pa.int64()),
+            "data/file_index": pa.array([0], pa.int64()),
+            "dataset_from_index": pa.array([0], pa.int64()),
+            "dataset_to_index": pa.array([n], pa.int64()),
+            f"videos/{VIDEO_KEY}/chunk_index": pa.array([0], pa.int64()),
+            f"videos/{VIDEO_KEY}/file_index": pa.array([0], pa.int64()),
+            f"videos/{VIDEO_KEY}/from_timestamp": pa.array([0.0], pa.float64()),
+            f"videos/{VIDEO_KEY}/to_timestamp": pa.array([n / plan.trajectory.fps], pa.float64()),
+            "meta/episodes/chunk_index": pa.array([0], pa.int64()),
+            "meta/episodes/file_index": pa.array([0], pa.int64()),
+        }
+    )
     tasks = pa.table({"task_index": pa.array([0], pa.int64()), "task": pa.array([task], pa.string())})
     names = state_names(plan)
-    stats = {"observation.state": _stats(state), "action": _stats(action),
-             "timestamp": _stats(timestamps[:, None]), "frame_index": _stats(frame_index[:, None])}
+    stats = {
+        "observation.state": _stats(state),
+        "action": _stats(action),
+        "timestamp": _stats(timestamps[:, None]),
+        "frame_index": _stats(frame_index[:, None]),
+    }
     return {
         "meta/info.json": json.dumps(_info(plan, names), indent=2).encode(),
         "meta/stats.json": json.dumps(stats, indent=2).encode(),

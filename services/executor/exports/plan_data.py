@@ -30,8 +30,15 @@ class PlanData:
         trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
         video = store.get(plan_id, "video.mp4")
         frames = decode_frames(video)
-        return cls(plan_id, commands, trajectory, frames, frame_times(trajectory, len(frames)), video,
-                   round(created_at(plan_id).timestamp() * 1e9))
+        return cls(
+            plan_id,
+            commands,
+            trajectory,
+            frames,
+            frame_times(trajectory, len(frames)),
+            video,
+            round(created_at(plan_id).timestamp() * 1e9),
+        )
 
 
 def frame_times(trajectory: HandTrajectory, count: int) -> np.ndarray:

@@ -17,9 +17,7 @@ DEFINITIONS = {
         "float64[] positions\nfloat64[] velocities\nfloat64[] accelerations\nfloat64[] effort\n"
         "builtin_interfaces/Duration time_from_start"
     ),
-    "trajectory_msgs/JointTrajectory": (
-        "std_msgs/Header header\nstring[] joint_names\nJointTrajectoryPoint[] points"
-    ),
+    "trajectory_msgs/JointTrajectory": ("std_msgs/Header header\nstring[] joint_names\nJointTrajectoryPoint[] points"),
     "sensor_msgs/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data",
 }
 

@@ -62,8 +62,11 @@ def _finger_capsules(hand: pin.Model, visual: pin.GeometryModel) -> None:
         rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), segment / length).matrix()
         frame = hand.getFrameId(joint.parent)
         obj = pin.GeometryObject(
-            f"{joint.parent}_capsule", hand.frames[frame].parentJoint, frame,
-            hand.frames[frame].placement * pin.SE3(rotation, segment / 2), coal.Capsule(FINGER_RADIUS, length / 2),
+            f"{joint.parent}_capsule",
+            hand.frames[frame].parentJoint,
+            frame,
+            hand.frames[frame].placement * pin.SE3(rotation, segment / 2),
+            coal.Capsule(FINGER_RADIUS, length / 2),
         )
         obj.meshColor = np.array([0.85, 0.85, 0.85, 1.0])
         visual.addGeometryObject(obj)
@@ -129,8 +132,10 @@ G1_INSPIRE = RobotProfile(
         urdf_name="g1_29dof_rev_1_0",
         urdf=URDF,
         package="example-robot-data",
-        attachments=(f"inspire_hand_right (shared.robots.inspire_hand) at {WRIST_LINK}, flange xyz "
-                     f"{tuple(float(v) for v in FLANGE.translation)} m",),
+        attachments=(
+            f"inspire_hand_right (shared.robots.inspire_hand) at {WRIST_LINK}, flange xyz "
+            f"{tuple(float(v) for v in FLANGE.translation)} m",
+        ),
     ),
     # A table top at 0.7 m for a G1 standing with its pelvis 0.8 m up, its edge 15 cm in front of the pelvis:
     # the arm hanging at the side stays clear of it.

@@ -5,6 +5,7 @@ its answer, so the executor's models stay loaded in one place.
 """
 
 import json
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 from fastapi.concurrency import run_in_threadpool
@@ -13,7 +14,7 @@ from redis import Redis
 from rq.job import Job
 
 from services.gateway.deps import AnswersDep, PlanDep, RedisDep, StoreDep
-from services.gateway.routes.plans import ERRORS
+from services.gateway.routes.resources import ERRORS
 from shared.errors import Conflict, ExecutorFailed, Overloaded, Relayed
 from shared.queue import queue
 from shared.schemas.commands import ExecutionOptions, ExecutionRequest, RobotCommands
@@ -25,10 +26,11 @@ MAX_REQUEST_BYTES = 16 * 1024 * 1024
 RESPONSES = {**ERRORS, 409: ERRORS[422], 503: ERRORS[422]}
 
 
-def ask_executor(answers: Redis, func: str, *args: object) -> dict:
+def ask_executor(answers: Redis, func: str, *args: object) -> dict[str, Any]:
     """The executor's answer; `answers` is the client whose reads outlast ANSWER_TIMEOUT_S."""
-    job: Job = queue("executor", answers).enqueue_call(func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60,
-                                                       failure_ttl=3600)
+    job: Job = queue("executor", answers).enqueue_call(
+        func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60, failure_ttl=3600
+    )
     result = job.latest_result(timeout=ANSWER_TIMEOUT_S)
     if result is None:
         job.cancel()
@@ -36,8 +38,11 @@ def ask_executor(answers: Redis, func: str, *args: object) -> dict:
     if result.type != result.Type.SUCCESSFUL:
         # The job raised (or was stopped) on this request: retrying it would fail again, so no 503.
         cause = (result.exc_string or "").strip().splitlines()[-1:] or ["stopped"]
-        raise ExecutorFailed(f"the executor could not compute commands for this request "
-                             f"({cause[0].split(':')[0]}); the error was logged")
+        raise ExecutorFailed(
+            f"the executor could not compute commands for this request ({cause[0].split(':')[0]}); the error was logged"
+        )
+    if not isinstance(result.return_value, dict):
+        raise ExecutorFailed(f"the executor answered {type(result.return_value).__name__}, not a document")
     return result.return_value
 
 
@@ -45,23 +50,31 @@ def ask_executor(answers: Redis, func: str, *args: object) -> dict:
 async def create_execution(request: ExecutionRequest, answers: AnswersDep) -> JSONResponse:
     """Robot commands for a hand trajectory (lvp.hand_trajectory/v1) on a robot, with optional calibration and
     the robot's current configuration."""
-    answer = await run_in_threadpool(ask_executor, answers, "services.executor.jobs.execute_document",
-                                     request.model_dump(mode="json", by_alias=True))
+    answer = await run_in_threadpool(
+        ask_executor, answers, "services.executor.jobs.execute_document", request.model_dump(mode="json", by_alias=True)
+    )
     if "problem" in answer:
         raise Relayed({**answer["problem"], "report": answer.get("commands")})
     return JSONResponse(answer["commands"])
 
 
 @router.post("/v1/plans/{id}/executions", response_model=RobotCommands, responses=RESPONSES)
-async def create_plan_execution(plan: PlanDep, store: StoreDep, redis: RedisDep, answers: AnswersDep,
-                                request: ExecutionOptions = Body()) -> JSONResponse:
+async def create_plan_execution(
+    plan: PlanDep, store: StoreDep, redis: RedisDep, answers: AnswersDep, request: Annotated[ExecutionOptions, Body()]
+) -> JSONResponse:
     """Execute the plan's trajectory again (e.g. with a new calibration); stored as executions/<n>/commands.json."""
     if "trajectory.json" not in plan.artifacts:
         raise Conflict(f"plan {plan.spec.id} has no trajectory yet (status {plan.status})")
     number = await run_in_threadpool(redis.incr, f"lvp:plan:{plan.spec.id}:executions")
     name = f"executions/{number}/commands.json"
-    answer = await run_in_threadpool(ask_executor, answers, "services.executor.jobs.execute_for_plan",
-                                     plan.spec.id, name, request.model_dump(mode="json"))
+    answer = await run_in_threadpool(
+        ask_executor,
+        answers,
+        "services.executor.jobs.execute_for_plan",
+        plan.spec.id,
+        name,
+        request.model_dump(mode="json"),
+    )
     document = store.get(plan.spec.id, name) if answer.get("artifact") else None
     headers = {"Location": f"/v1/plans/{plan.spec.id}/artifacts/{name}"} if document else None
     if "problem" in answer:

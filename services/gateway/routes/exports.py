@@ -20,8 +20,7 @@ router = APIRouter(tags=["exports"])
 ExportFormat = Literal["mcap", "lerobot"]
 MEDIA_TYPES = {"mcap": "application/x-mcap", "lerobot": "application/x-tar"}
 SUFFIXES = {"mcap": "mcap", "lerobot": "tar"}
-RESPONSES = {**problems(503), 200: {"content": {m: {} for m in MEDIA_TYPES.values()},
-                                    "description": "the export file"}}
+RESPONSES = {**problems(503), 200: {"content": {m: {} for m in MEDIA_TYPES.values()}, "description": "the export file"}}
 
 
 @router.get("/v1/plans/{id}/export", response_class=FileResponse, responses=RESPONSES)
@@ -29,15 +28,26 @@ async def export_plan(
     plan: PlanDep,
     store: StoreDep,
     answers: AnswersDep,
-    export_format: Annotated[ExportFormat, Query(alias="format", description=(
-        "`mcap`: ROS 2 MCAP (JointTrajectory for arm and hand, PoseStamped wrist path, CompressedImage frames, "
-        "/tf calibration); `lerobot`: a LeRobot v3.0 dataset of one episode, as a tar archive."))],
+    export_format: Annotated[
+        ExportFormat,
+        Query(
+            alias="format",
+            description=(
+                "`mcap`: ROS 2 MCAP (JointTrajectory for arm and hand, PoseStamped wrist path, CompressedImage frames, "
+                "/tf calibration); `lerobot`: a LeRobot v3.0 dataset of one episode, as a tar archive."
+            ),
+        ),
+    ],
 ) -> FileResponse:
     """The plan's robot commands, wrist path, video and calibration in a format robotics tools read. 404 until
     the plan's commands exist."""
     if "commands.json" not in plan.artifacts:
         raise NotFound(f"plan {plan.spec.id} has no robot commands (yet; status {plan.status})")
-    answer = await run_in_threadpool(ask_executor, answers, "services.executor.jobs.export_plan", plan.spec.id,
-                                     export_format)
-    return FileResponse(store.path(plan.spec.id, answer["artifact"]), media_type=MEDIA_TYPES[export_format],
-                        filename=f"{plan.spec.id}.{SUFFIXES[export_format]}")
+    answer = await run_in_threadpool(
+        ask_executor, answers, "services.executor.jobs.export_plan", plan.spec.id, export_format
+    )
+    return FileResponse(
+        store.path(plan.spec.id, answer["artifact"]),
+        media_type=MEDIA_TYPES[export_format],
+        filename=f"{plan.spec.id}.{SUFFIXES[export_format]}",
+    )

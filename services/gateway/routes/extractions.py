@@ -23,10 +23,22 @@ from shared.schemas.plan import Plan, PlanSpec
 router = APIRouter(prefix="/v1/extractions", tags=["extractions"])
 
 
-@router.post("", status_code=202, response_model=Plan, openapi_extra=EXTRACTION_REQUEST_BODY,
-             responses=problems(400, 409, 413, 415, 429, 503, 507))
-async def create_extraction(request: Request, response: Response, caller: CallerDep, settings: SettingsDep,
-                            records: RecordsDep, store: StoreDep, redis: RedisDep) -> Plan:
+@router.post(
+    "",
+    status_code=202,
+    response_model=Plan,
+    openapi_extra=EXTRACTION_REQUEST_BODY,
+    responses=problems(400, 409, 413, 415, 429, 503, 507),
+)
+async def create_extraction(
+    request: Request,
+    response: Response,
+    caller: CallerDep,
+    settings: SettingsDep,
+    records: RecordsDep,
+    store: StoreDep,
+    redis: RedisDep,
+) -> Plan:
     """Submit a video (MP4/MOV): answers 202; poll the Location for its trajectory and commands."""
     await run_in_threadpool(admit, redis, settings, caller.owner)
     submission = await read_extraction_submission(request)
@@ -38,7 +50,11 @@ async def create_extraction(request: Request, response: Response, caller: Caller
 
     def build() -> PlanSpec:
         return PlanSpec(
-            id=new_id("ex"), kind="extraction", owner=caller.owner, created_at=now(), instructions=[],
+            id=new_id("ex"),
+            kind="extraction",
+            owner=caller.owner,
+            created_at=now(),
+            instructions=[],
             options=options,
             intrinsics=options.intrinsics or Intrinsics(**default_intrinsics(video.width, video.height)),
             intrinsics_source="request" if options.intrinsics else "default",

@@ -34,6 +34,5 @@ def readyz(redis: RedisDep, store: StoreDep, settings: SettingsDep) -> JSONRespo
     if missing := [name for name, count in workers.items() if count == 0]:
         reasons.append(f"no worker on queue(s): {', '.join(missing)}")
     if reasons:
-        return problem_response(Problem(title="Not ready", status=503, detail="; ".join(reasons)),
-                                {"Retry-After": "5"})
+        return problem_response(Problem(title="Not ready", status=503, detail="; ".join(reasons)), {"Retry-After": "5"})
     return JSONResponse({"status": "ready", "workers": workers, "store_free_bytes": free})

@@ -26,10 +26,22 @@ from shared.schemas.plan import Plan, PlanPage, PlanSpec
 router = APIRouter(prefix="/v1/plans", tags=["plans"])
 
 
-@router.post("", status_code=202, response_model=Plan, openapi_extra=PLAN_REQUEST_BODY,
-             responses=problems(400, 409, 413, 415, 429, 503, 507))
-async def create_plan(request: Request, response: Response, caller: CallerDep, settings: SettingsDep,
-                      records: RecordsDep, store: StoreDep, redis: RedisDep) -> Plan:
+@router.post(
+    "",
+    status_code=202,
+    response_model=Plan,
+    openapi_extra=PLAN_REQUEST_BODY,
+    responses=problems(400, 409, 413, 415, 429, 503, 507),
+)
+async def create_plan(
+    request: Request,
+    response: Response,
+    caller: CallerDep,
+    settings: SettingsDep,
+    records: RecordsDep,
+    store: StoreDep,
+    redis: RedisDep,
+) -> Plan:
     """Submit a plan: one image, one instruction per stage. Answers 202; poll the Location.
 
     With an `Idempotency-Key` header, a retry of the same request returns the same plan."""
@@ -44,17 +56,20 @@ async def create_plan(request: Request, response: Response, caller: CallerDep, s
     intrinsics = _planner_intrinsics(options.intrinsics, transform)
 
     def build() -> PlanSpec:
-        seeded = options if options.seed is not None else options.model_copy(
-            update={"seed": secrets.randbelow(2**32)})
+        seeded = options if options.seed is not None else options.model_copy(update={"seed": secrets.randbelow(2**32)})
         return PlanSpec(
-            id=new_id("pl"), owner=caller.owner, created_at=now(), instructions=submission.instructions,
-            options=seeded, image=transform, intrinsics=intrinsics,
+            id=new_id("pl"),
+            owner=caller.owner,
+            created_at=now(),
+            instructions=submission.instructions,
+            options=seeded,
+            image=transform,
+            intrinsics=intrinsics,
             intrinsics_source="request" if options.intrinsics else "default",
             jobs=plan_chain(len(submission.instructions), options.robot, options.samples),
         )
 
-    key = fingerprint(submission.image, submission.depth or b"", *submission.instructions,
-                      options.model_dump_json())
+    key = fingerprint(submission.image, submission.depth or b"", *submission.instructions, options.model_dump_json())
     return await accept(request, response, key, build, inputs, settings, records, store, redis, caller.owner)
 
 
@@ -65,14 +80,24 @@ def _planner_intrinsics(given: Intrinsics | None, transform: ImageTransform) -> 
     try:
         return transform.map_intrinsics(given)
     except ValidationError:
-        raise FieldErrors([{"field": "intrinsics", "message": f"scaled by {transform.scale:.4g} onto the "
-                            f"{transform.width}x{transform.height} planner frame, they are not finite"}]) from None
+        raise FieldErrors(
+            [
+                {
+                    "field": "intrinsics",
+                    "message": f"scaled by {transform.scale:.4g} onto the "
+                    f"{transform.width}x{transform.height} planner frame, they are not finite",
+                }
+            ]
+        ) from None
 
 
 @router.get("", response_model=PlanPage, responses=ERRORS)
-def list_plans(caller: CallerDep, records: RecordsDep,
-               cursor: Annotated[str | None, Query(pattern=r"^[a-z]{2}_[0-9a-z]{26}$")] = None,
-               limit: Annotated[int, Query(ge=1, le=100)] = 20) -> PlanPage:
+def list_plans(
+    caller: CallerDep,
+    records: RecordsDep,
+    cursor: Annotated[str | None, Query(pattern=r"^[a-z]{2}_[0-9a-z]{26}$")] = None,
+    limit: Annotated[int, Query(ge=1, le=100)] = 20,
+) -> PlanPage:
     """The caller's plans, newest first."""
     ids = records.page(caller.owner, "plan", cursor, limit + 1)
     items = [plan_view(r) for r in (records.get(i) for i in ids[:limit]) if r is not None]

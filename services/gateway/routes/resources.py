@@ -21,8 +21,13 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 }
 POLL_AFTER_S = "2"
 ARTIFACT_RESPONSES = {**ERRORS, 200: {"content": {"application/octet-stream": {}}}}
-EVENT_RESPONSES = {**ERRORS, 200: {"content": {events.MEDIA_TYPE: {"schema": {"type": "string"}}},
-                                   "description": "`status` events, each a status document (Plan) as JSON"}}
+EVENT_RESPONSES = {
+    **ERRORS,
+    200: {
+        "content": {events.MEDIA_TYPE: {"schema": {"type": "string"}}},
+        "description": "`status` events, each a status document (Plan) as JSON",
+    },
+}
 
 
 def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -47,8 +52,7 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         # once per version of the record (FastAPI does not validate it again).
         record = await load_record(request, resource_id, what)
         headers = {"Retry-After": POLL_AFTER_S} if record.status not in TERMINAL else None
-        return Response(request.app.state.record_cache.document(record), media_type="application/json",
-                        headers=headers)
+        return Response(request.app.state.record_cache.document(record), media_type="application/json", headers=headers)
 
     @router.get("/{id}/events", response_class=StreamingResponse, responses=EVENT_RESPONSES)
     async def get_events(request: Request, resource_id: Annotated[str, Path(alias="id")]) -> StreamingResponse:
@@ -59,8 +63,12 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         return StreamingResponse(stream, media_type=events.MEDIA_TYPE, headers=events.HEADERS)
 
     @router.post("/{id}/cancel", status_code=202, response_model=Plan, responses=problems(409))
-    def cancel(record: dependency, records: RecordsDep, redis: RedisDep,  # type: ignore[valid-type]
-               store: StoreDep) -> Plan:
+    def cancel(
+        record: dependency,
+        records: RecordsDep,
+        redis: RedisDep,
+        store: StoreDep,
+    ) -> Plan:
         """Cancel: queued jobs never start; a running job stops at its next frame or step."""
         if record.finished:
             raise Conflict(f"{what} {record.spec.id} already {record.status}")
@@ -76,22 +84,22 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         return plan_view(updated)
 
     @router.get("/{id}/video", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_video(record: dependency, store: StoreDep) -> FileResponse:  # type: ignore[valid-type]
+    def get_video(record: dependency, store: StoreDep) -> FileResponse:
         """The video: H.264 High, yuv420p, faststart (for plans); supports HTTP Range."""
         return _artifact(record, store, "video.mp4")
 
     @router.get("/{id}/trajectory", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_trajectory(record: dependency, store: StoreDep) -> FileResponse:  # type: ignore[valid-type]
+    def get_trajectory(record: dependency, store: StoreDep) -> FileResponse:
         """The hand trajectory (lvp.hand_trajectory/v1)."""
         return _artifact(record, store, "trajectory.json")
 
     @router.get("/{id}/commands", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_commands(record: dependency, store: StoreDep) -> FileResponse:  # type: ignore[valid-type]
+    def get_commands(record: dependency, store: StoreDep) -> FileResponse:
         """The robot commands (lvp.robot_commands/v1)."""
         return _artifact(record, store, "commands.json")
 
     @router.get("/{id}/artifacts/{name:path}", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_artifact(record: dependency, store: StoreDep, name: str) -> FileResponse:  # type: ignore[valid-type]
+    def get_artifact(record: dependency, store: StoreDep, name: str) -> FileResponse:
         """Any artifact listed in the manifest, by its name (e.g. stages/1/video.mp4)."""
         return _artifact(record, store, name)
 

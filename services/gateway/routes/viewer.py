@@ -11,8 +11,10 @@ from shared.errors import NotFound
 
 VIEWER = Path(__file__).resolve().parents[1] / "viewer"
 PAGE = (VIEWER / "index.html").read_text()
-CSP = ("default-src 'none'; script-src 'self' 'unsafe-inline'; style-src 'unsafe-inline'; img-src blob:; "
-       "media-src blob:; connect-src 'self'; form-action 'none'; frame-ancestors 'none'; base-uri 'none'")
+CSP = (
+    "default-src 'none'; script-src 'self' 'unsafe-inline'; style-src 'unsafe-inline'; img-src blob:; "
+    "media-src blob:; connect-src 'self'; form-action 'none'; frame-ancestors 'none'; base-uri 'none'"
+)
 """The page's own inline script and style, its scripts under /viewer/assets, the API of its own origin, and the
 blobs it downloads from it."""
 
@@ -34,5 +36,8 @@ async def viewer_asset(name: str) -> Response:
     """A script of the viewer page, by name (only those in ASSETS)."""
     if name not in SCRIPTS:
         raise NotFound(f"no viewer asset {name!r}")
-    return Response(SCRIPTS[name], media_type="text/javascript",
-                    headers={"Cache-Control": "public, max-age=3600", "X-Content-Type-Options": "nosniff"})
+    return Response(
+        SCRIPTS[name],
+        media_type="text/javascript",
+        headers={"Cache-Control": "public, max-age=3600", "X-Content-Type-Options": "nosniff"},
+    )

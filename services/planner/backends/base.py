@@ -75,13 +75,16 @@ class PlannerBackend(ABC):
     @abstractmethod
     def generate(self, inp: StageInput, on_progress: ProgressCallback) -> StageOutput: ...
 
-    def generate_candidates(self, inp: StageInput, seeds: list[int],
-                            on_progress: ProgressCallback) -> list[StageOutput]:
+    def generate_candidates(
+        self, inp: StageInput, seeds: list[int], on_progress: ProgressCallback
+    ) -> list[StageOutput]:
         """One stage output per seed (the stage's candidates, best-of-N), in seed order. This default generates
         them one after another; a backend that can batch them overrides it."""
         outputs = []
         for index, seed in enumerate(seeds):
+
             def progress(fraction: float, index: int = index) -> None:
                 on_progress((index + fraction) / len(seeds))
+
             outputs.append(self.generate(replace(inp, seed=seed), progress))
         return outputs

@@ -38,5 +38,4 @@ def original_dir(tiny_root: Path, tiny_models: TinyModels) -> Path:
 
 @pytest.fixture(scope="session")
 def backend(original_dir: Path, config_dir: Path) -> LvpBackend:
-    return LvpBackend.load(original_dir, config_dir=config_dir, device="cpu", dtype="float32", width=SIZE,
-                           height=SIZE)
+    return LvpBackend.load(original_dir, config_dir=config_dir, device="cpu", dtype="float32", width=SIZE, height=SIZE)

@@ -17,11 +17,26 @@ from tests.planner.lvp.conftest import SIZE
 IMAGE = np.random.default_rng(0).integers(0, 256, (SIZE, SIZE, 3), dtype=np.uint8)
 
 
-def stage_input(stage: int = 1, history: np.ndarray | None = None, seed: int = 3, steps: int = 2,
-                instruction: str = "a hand picks up the cup") -> StageInput:
+def stage_input(
+    stage: int = 1,
+    history: np.ndarray | None = None,
+    seed: int = 3,
+    steps: int = 2,
+    instruction: str = "a hand picks up the cup",
+) -> StageInput:
     intrinsics = Intrinsics(fx=30.0, fy=30.0, cx=16.0, cy=16.0)
-    return StageInput(stage=stage, num_stages=2, instruction=instruction, image=IMAGE, history=history, seed=seed,
-                      steps=steps, text_guidance=2.0, history_guidance=1.5, intrinsics=intrinsics)
+    return StageInput(
+        stage=stage,
+        num_stages=2,
+        instruction=instruction,
+        image=IMAGE,
+        history=history,
+        seed=seed,
+        steps=steps,
+        text_guidance=2.0,
+        history_guidance=1.5,
+        intrinsics=intrinsics,
+    )
 
 
 def test_stage_one_returns_49_frames_starting_with_the_image(backend: LvpBackend) -> None:
@@ -50,11 +65,11 @@ def test_same_seed_same_video_other_seed_different(backend: LvpBackend) -> None:
     assert not np.array_equal(first[1:], other[1:])
 
 
-def test_a_bfloat16_stage_runs_with_the_float32_modules_diffusers_keeps(original_dir: Path,
-                                                                       config_dir: Path) -> None:
+def test_a_bfloat16_stage_runs_with_the_float32_modules_diffusers_keeps(original_dir: Path, config_dir: Path) -> None:
     """The GPU configuration's dtypes, on the CPU: a mixed bf16/fp32 transformer, bf16 encoders, fp32 VAE."""
-    backend = LvpBackend.load(original_dir, config_dir=config_dir, device="cpu", dtype="bfloat16", width=SIZE,
-                              height=SIZE)
+    backend = LvpBackend.load(
+        original_dir, config_dir=config_dir, device="cpu", dtype="bfloat16", width=SIZE, height=SIZE
+    )
     assert backend.models.transformer.scale_shift_table.dtype == torch.float32
     out = backend.generate(stage_input(steps=1), lambda _: None)
     assert out.frames.shape == (FRAMES_PER_STAGE, SIZE, SIZE, 3)
@@ -63,6 +78,7 @@ def test_a_bfloat16_stage_runs_with_the_float32_modules_diffusers_keeps(original
 def test_cancel_propagates(backend: LvpBackend) -> None:
     def cancel(_: float) -> None:
         raise JobCanceled("canceled")
+
     with pytest.raises(JobCanceled):
         backend.generate(stage_input(), cancel)
 
@@ -92,8 +108,9 @@ def test_text_embeddings_are_512_tokens_zero_after_the_prompt_and_cached(backend
 def test_image_features_are_the_penultimate_clip_layer(backend: LvpBackend) -> None:
     layers = backend.models.image_encoder.vision_model.encoder.layers
     captured: list[torch.Tensor] = []
-    hook = layers[-2].register_forward_hook(lambda _, __, out: captured.append(out[0] if isinstance(out, tuple)
-                                                                                else out))
+    hook = layers[-2].register_forward_hook(
+        lambda _, __, out: captured.append(out[0] if isinstance(out, tuple) else out)
+    )
     try:
         features = backend.image_encoder(IMAGE)
     finally:
@@ -104,8 +121,16 @@ def test_image_features_are_the_penultimate_clip_layer(backend: LvpBackend) -> N
 
 def test_candidates_in_chunks_equal_each_candidate_alone(original_dir: Path, config_dir: Path) -> None:
     """Three seeds with at most two per forward: two chunks; each candidate is its seed's stage."""
-    batched = LvpBackend.load(original_dir, config_dir=config_dir, device="cpu", dtype="float32", width=SIZE,
-                              height=SIZE, batch_guidance=True, max_batch=2)
+    batched = LvpBackend.load(
+        original_dir,
+        config_dir=config_dir,
+        device="cpu",
+        dtype="float32",
+        width=SIZE,
+        height=SIZE,
+        batch_guidance=True,
+        max_batch=2,
+    )
     progress: list[float] = []
     outs = batched.generate_candidates(replace(stage_input(), keep_frames=5), [3, 4, 5], progress.append)
     assert progress == [0.25, 0.5, 0.75, 1.0]
@@ -128,6 +153,8 @@ def test_a_float_history_is_encoded_as_given(backend: LvpBackend) -> None:
 
 
 def test_prompts_are_cleaned_as_the_reference_tokenizer_does() -> None:
-    assert clean_prompt("  a hand  picks up the cafÃ© cup &amp;amp; the\n bowl ") == \
-        "a hand picks up the café cup & the bowl"
+    assert (
+        clean_prompt("  a hand  picks up the cafÃ© cup &amp;amp; the\n bowl ")
+        == "a hand picks up the café cup & the bowl"
+    )
     assert clean_prompt("pick &lt;b&gt;up&lt;/b&gt;") == "pick <b>up</b>"

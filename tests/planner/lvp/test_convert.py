@@ -14,11 +14,24 @@ from tests.planner.lvp.tiny import TinyModels, assert_same_tensors
 CPU = torch.device("cpu")
 
 
-def test_convert_writes_shards_that_load_to_the_same_tensors(tmp_path: Path, original_dir: Path, config_dir: Path,
-                                                             tiny_models: TinyModels) -> None:
+def test_convert_writes_shards_that_load_to_the_same_tensors(
+    tmp_path: Path, original_dir: Path, config_dir: Path, tiny_models: TinyModels
+) -> None:
     out = tmp_path / "diffusers"
-    code = main(["--model-dir", str(original_dir), "--out", str(out), "--config-dir", str(config_dir),
-                 "--dtype", "float32", "--shard-size-gb", str(20_000 / 2**30)])
+    code = main(
+        [
+            "--model-dir",
+            str(original_dir),
+            "--out",
+            str(out),
+            "--config-dir",
+            str(config_dir),
+            "--dtype",
+            "float32",
+            "--shard-size-gb",
+            str(20_000 / 2**30),
+        ]
+    )
     assert code == 0
     index = json.loads((out / "transformer" / "diffusion_pytorch_model.safetensors.index.json").read_text())
     shards = sorted(set(index["weight_map"].values()))
@@ -39,9 +52,9 @@ def test_bfloat16_conversion_keeps_float32_modules(tmp_path: Path, original_dir:
         assert handle.get_tensor("blocks.0.scale_shift_table").dtype == torch.float32
 
 
-def test_convert_refuses_an_existing_output_and_a_diffusers_input(tmp_path: Path, original_dir: Path,
-                                                                  config_dir: Path,
-                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_convert_refuses_an_existing_output_and_a_diffusers_input(
+    tmp_path: Path, original_dir: Path, config_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "diffusers"
     args = ["--model-dir", str(original_dir), "--out", str(out), "--config-dir", str(config_dir)]
     assert main(args) == 0

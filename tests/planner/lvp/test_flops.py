@@ -28,8 +28,18 @@ def test_analytic_count_matches_torchs_flop_counter(tiny_models: TinyModels) -> 
 
 
 def test_the_14b_stage_count() -> None:
-    config = {"patch_size": [1, 2, 2], "num_attention_heads": 40, "attention_head_dim": 128, "in_channels": 36,
-              "out_channels": 16, "text_dim": 4096, "freq_dim": 256, "ffn_dim": 13824, "num_layers": 40,
-              "image_dim": 1280, "added_kv_proj_dim": 5120}
+    config = {
+        "patch_size": [1, 2, 2],
+        "num_attention_heads": 40,
+        "attention_head_dim": 128,
+        "in_channels": 36,
+        "out_channels": 16,
+        "text_dim": 4096,
+        "freq_dim": 256,
+        "ffn_dim": 13824,
+        "num_layers": 40,
+        "image_dim": 1280,
+        "added_kv_proj_dim": 5120,
+    }
     flops = transformer_flops(config, 13, 60, 104)
     assert 0.8e15 < flops < 0.9e15

@@ -45,8 +45,9 @@ class Recorder(PlannerBackend):
     def generate(self, inp: StageInput, on_progress: ProgressCallback) -> StageOutput:
         return self.generate_candidates(inp, [inp.seed], on_progress)[0]
 
-    def generate_candidates(self, inp: StageInput, seeds: list[int],
-                            on_progress: ProgressCallback) -> list[StageOutput]:
+    def generate_candidates(
+        self, inp: StageInput, seeds: list[int], on_progress: ProgressCallback
+    ) -> list[StageOutput]:
         outputs = self.inner.generate_candidates(inp, seeds, on_progress)
         self.calls.append((inp, outputs))
         return outputs
@@ -70,12 +71,19 @@ def recorder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Recorder:
     return backend
 
 
-def test_stage_two_continues_from_stage_ones_float_frames(redis: Redis, job_settings: Settings,
-                                                          recorder: Recorder) -> None:
+def test_stage_two_continues_from_stage_ones_float_frames(
+    redis: Redis, job_settings: Settings, recorder: Recorder
+) -> None:
     settings = job_settings
     options = PlanOptions(robot="none", seed=3, steps=1, history_frames=HISTORY)
-    spec = PlanSpec(id=new_id("pl"), owner="o", created_at=now(), instructions=["a hand picks up the cup",
-                    "moves it left"], options=options, jobs=plan_chain(2, "none")[:2])
+    spec = PlanSpec(
+        id=new_id("pl"),
+        owner="o",
+        created_at=now(),
+        instructions=["a hand picks up the cup", "moves it left"],
+        options=options,
+        jobs=plan_chain(2, "none")[:2],
+    )
     store = open_store(settings.store)
     image = np.random.default_rng(0).integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
     png = io.BytesIO()

@@ -14,8 +14,9 @@ from tests.planner.lvp.tiny import TinyModels, assert_same_tensors
 CPU = torch.device("cpu")
 
 
-def test_original_layout_loads_every_tensor_exactly(original_dir: Path, config_dir: Path,
-                                                    tiny_models: TinyModels) -> None:
+def test_original_layout_loads_every_tensor_exactly(
+    original_dir: Path, config_dir: Path, tiny_models: TinyModels
+) -> None:
     loaded = load_models(original_dir, config_dir=config_dir, device=CPU, dtype=torch.float32)
     for part, expected in tiny_models.state_dicts().items():
         assert_same_tensors(expected, getattr(loaded, part).state_dict())
@@ -25,9 +26,15 @@ def test_original_layout_loads_every_tensor_exactly(original_dir: Path, config_d
 def test_the_checkpoint_holds_original_wan_names(original_dir: Path) -> None:
     """The layout under test is the release's: `model.` + original Wan naming, other Lightning keys beside it."""
     state = torch.load(original_dir / "lvp_14B.ckpt", weights_only=True)["state_dict"]
-    for name in ("model.head.modulation", "model.blocks.0.self_attn.q.weight", "model.blocks.0.modulation",
-                 "model.blocks.0.cross_attn.k_img.weight", "model.img_emb.proj.1.weight", "model.head.head.weight",
-                 "vae.encoder.conv1.weight"):
+    for name in (
+        "model.head.modulation",
+        "model.blocks.0.self_attn.q.weight",
+        "model.blocks.0.modulation",
+        "model.blocks.0.cross_attn.k_img.weight",
+        "model.img_emb.proj.1.weight",
+        "model.head.head.weight",
+        "vae.encoder.conv1.weight",
+    ):
         assert name in state
     vae = torch.load(original_dir / "Wan2.1_VAE.pth", weights_only=True)
     assert "decoder.upsamples.4.shortcut.weight" in vae and "encoder.middle.1.to_qkv.weight" in vae
@@ -55,8 +62,9 @@ def test_missing_files_are_all_named_in_one_error(tmp_path: Path, original_dir: 
     assert "Expected one of two layouts" in str(caught.value)
 
 
-def test_a_missing_tensor_and_a_wrong_shape_name_their_files(tmp_path: Path, original_dir: Path,
-                                                            config_dir: Path) -> None:
+def test_a_missing_tensor_and_a_wrong_shape_name_their_files(
+    tmp_path: Path, original_dir: Path, config_dir: Path
+) -> None:
     model_dir = tmp_path / "model"
     shutil.copytree(original_dir, model_dir)
     checkpoint = torch.load(model_dir / "lvp_14B.ckpt", weights_only=True)
@@ -72,8 +80,7 @@ def test_a_missing_tensor_and_a_wrong_shape_name_their_files(tmp_path: Path, ori
     assert any("Wan2.1_VAE.pth: quant_conv.bias has shape [3]" in line for line in problems)
 
 
-def test_a_pickle_with_objects_is_refused_unless_trusted(tmp_path: Path, original_dir: Path,
-                                                         config_dir: Path) -> None:
+def test_a_pickle_with_objects_is_refused_unless_trusted(tmp_path: Path, original_dir: Path, config_dir: Path) -> None:
     model_dir = tmp_path / "model"
     shutil.copytree(original_dir, model_dir)
     checkpoint = torch.load(model_dir / "lvp_14B.ckpt", weights_only=True)
@@ -93,9 +100,9 @@ def test_wans_own_encoder_files_are_explained(tmp_path: Path, original_dir: Path
         load_models(model_dir, config_dir=config_dir, device=CPU, dtype=torch.float32)
 
 
-def test_a_text_encoder_file_that_also_holds_the_tied_embedding_loads(tmp_path: Path, original_dir: Path,
-                                                                      config_dir: Path,
-                                                                      tiny_models: TinyModels) -> None:
+def test_a_text_encoder_file_that_also_holds_the_tied_embedding_loads(
+    tmp_path: Path, original_dir: Path, config_dir: Path, tiny_models: TinyModels
+) -> None:
     model_dir = tmp_path / "model"
     shutil.copytree(original_dir, model_dir)
     shard = model_dir / "text_encoder" / "model.safetensors"

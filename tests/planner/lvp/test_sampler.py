@@ -33,8 +33,14 @@ class StandIn(torch.nn.Module):
         self.dtype = torch.float32
         self.calls: list[int] = []
 
-    def forward(self, hidden_states: torch.Tensor, timestep: torch.Tensor, encoder_hidden_states: torch.Tensor,
-                encoder_hidden_states_image: torch.Tensor, return_dict: bool) -> tuple[torch.Tensor]:
+    def forward(
+        self,
+        hidden_states: torch.Tensor,
+        timestep: torch.Tensor,
+        encoder_hidden_states: torch.Tensor,
+        encoder_hidden_states_image: torch.Tensor,
+        return_dict: bool,
+    ) -> tuple[torch.Tensor]:
         assert not return_dict and encoder_hidden_states_image.shape[0] == hidden_states.shape[0]
         assert torch.all(hidden_states[:, 16:] == 0)
         self.calls.append(hidden_states.shape[0])
@@ -57,11 +63,17 @@ def frame_timesteps(history_t: float, t: float) -> torch.Tensor:
 def make_cond(*seeds: int) -> Conditioning:
     """Fixed embeddings and history; the history noise continues one generator per seed (as the backend's)."""
     generator = torch.Generator().manual_seed(1)
+
     def draw(*shape: int) -> torch.Tensor:
         return torch.randn(shape, generator=generator)
-    return Conditioning(text=draw(1, TEXT_TOKENS, TEXT_DIM), empty_text=draw(1, TEXT_TOKENS, TEXT_DIM),
-                        image=draw(1, 3, 4), context=draw(1, 16, HISTORY, HEIGHT, WIDTH),
-                        history_noise=HistoryNoise([torch.Generator().manual_seed(s + 100) for s in seeds]))
+
+    return Conditioning(
+        text=draw(1, TEXT_TOKENS, TEXT_DIM),
+        empty_text=draw(1, TEXT_TOKENS, TEXT_DIM),
+        image=draw(1, 3, 4),
+        context=draw(1, 16, HISTORY, HEIGHT, WIDTH),
+        history_noise=HistoryNoise([torch.Generator().manual_seed(s + 100) for s in seeds]),
+    )
 
 
 @pytest.fixture
@@ -69,12 +81,14 @@ def cond() -> Conditioning:
     return make_cond(0)
 
 
-def run(sampler: DiffusionForcingSampler, cond: Conditioning, guidance: Guidance, steps: int = 4,
-        seed: int = 0) -> torch.Tensor:
+def run(
+    sampler: DiffusionForcingSampler, cond: Conditioning, guidance: Guidance, steps: int = 4, seed: int = 0
+) -> torch.Tensor:
     scheduler = new_scheduler()
     set_timesteps(scheduler, steps, torch.device("cpu"))
-    cond = Conditioning(cond.text, cond.empty_text, cond.image, cond.context,
-                        HistoryNoise([torch.Generator().manual_seed(seed + 100)]))
+    cond = Conditioning(
+        cond.text, cond.empty_text, cond.image, cond.context, HistoryNoise([torch.Generator().manual_seed(seed + 100)])
+    )
     latents = initial_latents(cond.context, FRAMES, [torch.Generator().manual_seed(seed)])
     progress: list[float] = []
     out = sampler.sample(latents, cond, guidance, scheduler, progress.append)
@@ -82,11 +96,17 @@ def run(sampler: DiffusionForcingSampler, cond: Conditioning, guidance: Guidance
     return out
 
 
-@pytest.mark.parametrize(("guidance", "batch", "calls"), [
-    (Guidance(0.0, 0.0), False, [1]), (Guidance(0.0, 0.0), True, [1]),
-    (Guidance(2.0, 0.0), False, [1, 1]), (Guidance(0.0, 1.5), False, [1, 1]),
-    (Guidance(2.0, 1.5), False, [1, 1, 1]), (Guidance(2.0, 1.5), True, [3]),
-])
+@pytest.mark.parametrize(
+    ("guidance", "batch", "calls"),
+    [
+        (Guidance(0.0, 0.0), False, [1]),
+        (Guidance(0.0, 0.0), True, [1]),
+        (Guidance(2.0, 0.0), False, [1, 1]),
+        (Guidance(0.0, 1.5), False, [1, 1]),
+        (Guidance(2.0, 1.5), False, [1, 1, 1]),
+        (Guidance(2.0, 1.5), True, [3]),
+    ],
+)
 def test_forwards_per_step(cond: Conditioning, guidance: Guidance, batch: bool, calls: list[int]) -> None:
     standin = StandIn()
     run(DiffusionForcingSampler(standin, batch_passes=batch), cond, guidance, steps=4)
@@ -137,8 +157,10 @@ def reference_schedule(steps: int) -> tuple[list[int], np.ndarray]:
     """The reference scheduler's (timesteps, sigmas incl. the final 0), from its formula: training sigmas
     1 - linspace(1, 1/1000, 1000)[::-1] shifted once; set_timesteps spaces linspace(max, min, N + 1)[:-1] and
     shifts again; timesteps are sigmas * 1000 cast to int64."""
+
     def shift(s: np.ndarray) -> np.ndarray:
         return 3.0 * s / (1.0 + 2.0 * s)
+
     train = shift(1.0 - np.linspace(1.0, 1.0 / 1000, 1000)[::-1])
     sigmas = shift(np.linspace(train.max(), train.min(), steps + 1)[:-1])
     return (sigmas * 1000).astype(np.int64).tolist(), np.append(sigmas, 0.0).astype(np.float32)
@@ -156,8 +178,18 @@ def test_schedule_is_the_references_exactly(steps: int) -> None:
 
 def test_schedule_known_values() -> None:
     assert set_timesteps(new_scheduler(), 40, torch.device("cpu")).tolist()[:5] == [999, 991, 982, 973, 964]
-    assert set_timesteps(new_scheduler(), 10, torch.device("cpu")).tolist() == \
-        [999, 964, 922, 874, 818, 749, 666, 562, 428, 249]
+    assert set_timesteps(new_scheduler(), 10, torch.device("cpu")).tolist() == [
+        999,
+        964,
+        922,
+        874,
+        818,
+        749,
+        666,
+        562,
+        428,
+        249,
+    ]
 
 
 class NoiseRecorder(StandIn):
@@ -177,10 +209,10 @@ class NoiseRecorder(StandIn):
 def test_replaced_history_noise_is_fresh_every_step_and_reproducible() -> None:
     def draws(seed: int) -> list[torch.Tensor]:
         recorder = NoiseRecorder()
-        run(DiffusionForcingSampler(recorder, batch_passes=False), make_cond(0), Guidance(2.0, 1.5), steps=4,
-            seed=seed)
+        run(DiffusionForcingSampler(recorder, batch_passes=False), make_cond(0), Guidance(2.0, 1.5), steps=4, seed=seed)
         assert len(recorder.noised_history) == 3  # the first step's uncond_hist pass runs at t = 999 everywhere
         return recorder.noised_history
+
     first, again, other = draws(5), draws(5), draws(6)
     assert all(not torch.equal(a, b) for a, b in zip(first, first[1:]))
     assert all(torch.equal(a, b) for a, b in zip(first, again))
@@ -193,13 +225,18 @@ def test_a_batch_of_candidates_equals_each_candidate_alone() -> None:
     cond = make_cond(0)
     scheduler = new_scheduler()
     set_timesteps(scheduler, 3, torch.device("cpu"))
-    batch = Conditioning(cond.text, cond.empty_text, cond.image, cond.context,
-                         HistoryNoise([torch.Generator().manual_seed(s + 100) for s in (4, 9)]))
+    batch = Conditioning(
+        cond.text,
+        cond.empty_text,
+        cond.image,
+        cond.context,
+        HistoryNoise([torch.Generator().manual_seed(s + 100) for s in (4, 9)]),
+    )
     latents = initial_latents(cond.context, FRAMES, [torch.Generator().manual_seed(s) for s in (4, 9)])
     together = sampler.sample(latents, batch, Guidance(2.0, 1.5), scheduler, lambda _: None)
     for index, seed in enumerate((4, 9)):
         alone = run(sampler, cond, Guidance(2.0, 1.5), steps=3, seed=seed)
-        torch.testing.assert_close(together[index:index + 1], alone, rtol=0, atol=1e-6)
+        torch.testing.assert_close(together[index : index + 1], alone, rtol=0, atol=1e-6)
     assert not torch.allclose(together[0], together[1])
 
 
@@ -210,11 +247,13 @@ def test_a_raising_progress_callback_stops_the_loop(cond: Conditioning) -> None:
     def cancel_after_two(fraction: float) -> None:
         if fraction >= 0.5:
             raise Canceled
+
     standin = StandIn()
     scheduler = new_scheduler()
     set_timesteps(scheduler, 4, torch.device("cpu"))
     latents = initial_latents(cond.context, FRAMES, [torch.Generator().manual_seed(0)])
     with pytest.raises(Canceled):
-        DiffusionForcingSampler(standin, batch_passes=False).sample(latents, cond, Guidance(0, 0), scheduler,
-                                                                    cancel_after_two)
+        DiffusionForcingSampler(standin, batch_passes=False).sample(
+            latents, cond, Guidance(0, 0), scheduler, cancel_after_two
+        )
     assert standin.calls == [1, 1]

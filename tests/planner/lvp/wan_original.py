@@ -45,8 +45,12 @@ def rename_pairs(converter: Callable[..., object]) -> list[tuple[str, str]]:
         elif isinstance(node, ast.If) and isinstance(node.test, ast.Compare) and len(node.test.comparators) == 1:
             old = _literal(node.test.comparators[0]) if isinstance(node.test.ops[0], ast.Eq) else None
             targets = [statement.targets[0] for statement in node.body if isinstance(statement, ast.Assign)]
-            pairs += [(old, new) for target in targets if old and isinstance(target, ast.Subscript)
-                      if (new := _literal(target.slice))]
+            pairs += [
+                (old, new)
+                for target in targets
+                if old and isinstance(target, ast.Subscript)
+                if (new := _literal(target.slice))
+            ]
     return pairs
 
 
@@ -58,7 +62,7 @@ def _undo_steps(name: str, pairs: list[tuple[str, str]]) -> Iterable[str]:
             yield name.replace(new, old)
     for match in _NUMERIC_GROUP.finditer(name):
         for index in range(_MAX_INDEX):
-            yield name[: match.start()] + str(index) + name[match.end():]
+            yield name[: match.start()] + str(index) + name[match.end() :]
 
 
 def _convert_one(converter: Converter, name: str) -> str:
@@ -69,8 +73,11 @@ def _convert_one(converter: Converter, name: str) -> str:
 def original_names(converter: Converter, diffusers_keys: Iterable[str], depth: int = 3) -> dict[str, str]:
     """{diffusers key: original key}; raises if some key has no preimage under the converter."""
     pairs = rename_pairs(converter)
-    markers = {key for value in single_file_utils.CHECKPOINT_KEY_NAMES.values()
-               for key in ([value] if isinstance(value, str) else value)}
+    markers = {
+        key
+        for value in single_file_utils.CHECKPOINT_KEY_NAMES.values()
+        for key in ([value] if isinstance(value, str) else value)
+    }
     result: dict[str, str] = {}
     for target in diffusers_keys:
         undone = {target: 0}

@@ -39,8 +39,9 @@ def _joints(root: ET.Element) -> dict[str, dict]:
             "rpy": [float(v) for v in origin.get("rpy").split()],
             "axis": None if axis is None else [float(v) for v in axis.get("xyz").split()],
             "limit": None if limit is None else (float(limit.get("lower")), float(limit.get("upper"))),
-            "mimic": None if mimic is None else (mimic.get("joint"), float(mimic.get("multiplier")),
-                                                 float(mimic.get("offset"))),
+            "mimic": None
+            if mimic is None
+            else (mimic.get("joint"), float(mimic.get("multiplier")), float(mimic.get("offset"))),
         }
     return out
 

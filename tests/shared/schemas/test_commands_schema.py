@@ -69,8 +69,13 @@ def test_matrix_inconsistent_with_position(trajectory: dict) -> None:
 def test_retargeting_must_have_one_entry_per_frame(trajectory: dict) -> None:
     n = len(trajectory["frames"])
     trajectory["retargeting"] = {
-        "dexterous": {"hand": "inspire_right", "joint_names": ["a"], "joint_angles": [[0.0]] * n,
-                      "motor_names": ["m"], "motor_commands": [[1.0]] * n},
+        "dexterous": {
+            "hand": "inspire_right",
+            "joint_names": ["a"],
+            "joint_angles": [[0.0]] * n,
+            "motor_names": ["m"],
+            "motor_commands": [[1.0]] * n,
+        },
         "gripper": {"width": [0.08] * (n - 1), "events": [], "grasp_frames": []},
     }
     _rejects(_request(trajectory), "gripper.width has 3 entries for 4 frames")
@@ -86,29 +91,71 @@ def test_request_fields(trajectory: dict) -> None:
 
 
 def test_robot_commands_rejects_inconsistent_documents() -> None:
-    point = {"time_from_start": 0.0, "positions": [0.0], "velocities": [0.0], "accelerations": [0.0],
-             "video_time": 0.0}
-    report = {"solver": "x", "position_tolerance": 1e-3, "rotation_tolerance": 1e-2, "waypoints": [],
-              "reached_fraction": 1.0, "min_reached_fraction": 0.9, "total_solve_time_ms": 0.0,
-              "median_solve_time_ms": 0.0, "max_solve_time_ms": 0.0}
-    limits = {"joints": [], "peak_velocity_fraction": 0.0, "peak_acceleration_fraction": 0.0, "duration": 0.0,
-              "lead_in_duration": 0.0, "video_duration": 0.0, "slowdown": 1.0}
+    point = {"time_from_start": 0.0, "positions": [0.0], "velocities": [0.0], "accelerations": [0.0], "video_time": 0.0}
+    report = {
+        "solver": "x",
+        "position_tolerance": 1e-3,
+        "rotation_tolerance": 1e-2,
+        "waypoints": [],
+        "reached_fraction": 1.0,
+        "min_reached_fraction": 0.9,
+        "total_solve_time_ms": 0.0,
+        "median_solve_time_ms": 0.0,
+        "max_solve_time_ms": 0.0,
+    }
+    limits = {
+        "joints": [],
+        "peak_velocity_fraction": 0.0,
+        "peak_acceleration_fraction": 0.0,
+        "duration": 0.0,
+        "lead_in_duration": 0.0,
+        "video_duration": 0.0,
+        "slowdown": 1.0,
+    }
     pose = {"position": [0.0, 0.0, 0.1], "quaternion_wxyz": [1.0, 0.0, 0.0, 0.0]}
-    description = {"urdf_name": "panda", "urdf": "panda.urdf", "package": "example-robot-data==6.0.0",
-                   "attachments": [], "base_frame": "b", "end_effector_frame": "e", "flange_frame": "f",
-                   "tcp_offset": pose, "wrist_to_end_effector": pose,
-                   "end_effector": {"kind": "parallel_gripper", "finger_joints": ["f1", "f2"], "max_width": 0.08}}
+    description = {
+        "urdf_name": "panda",
+        "urdf": "panda.urdf",
+        "package": "example-robot-data==6.0.0",
+        "attachments": [],
+        "base_frame": "b",
+        "end_effector_frame": "e",
+        "flange_frame": "f",
+        "tcp_offset": pose,
+        "wrist_to_end_effector": pose,
+        "end_effector": {"kind": "parallel_gripper", "finger_joints": ["f1", "f2"], "max_width": 0.08},
+    }
     clear = {"min_distance": 0.1, "closest": {"a": "l1", "b": "table"}, "collisions": []}
-    collisions = {"table_height": 0.0, "table_height_source": "profile", "margin": 0.002, "pairs_checked": 1,
-                  "points": [clear, clear], "colliding_points": 0, "min_distance": 0.1,
-                  "closest": {"a": "l1", "b": "table"}}
-    document = {"schema": "lvp.robot_commands/v1", "robot": "franka_panda", "description": description,
-                "status": "succeeded", "collisions": collisions,
-                "control_hz": 15.0, "joint_names": ["j"], "points": [point, {**point, "time_from_start": 0.1}],
-                "end_effector": {"kind": "parallel_gripper", "source": "fallback_open", "width": [0.08, 0.08],
-                                 "max_width": 0.08},
-                "ik": report, "limits": limits, "calibration": {"rotation": np.eye(3).tolist()},
-                "calibration_source": "request"}
+    collisions = {
+        "table_height": 0.0,
+        "table_height_source": "profile",
+        "margin": 0.002,
+        "pairs_checked": 1,
+        "points": [clear, clear],
+        "colliding_points": 0,
+        "min_distance": 0.1,
+        "closest": {"a": "l1", "b": "table"},
+    }
+    document = {
+        "schema": "lvp.robot_commands/v1",
+        "robot": "franka_panda",
+        "description": description,
+        "status": "succeeded",
+        "collisions": collisions,
+        "control_hz": 15.0,
+        "joint_names": ["j"],
+        "points": [point, {**point, "time_from_start": 0.1}],
+        "end_effector": {
+            "kind": "parallel_gripper",
+            "source": "fallback_open",
+            "width": [0.08, 0.08],
+            "max_width": 0.08,
+        },
+        "ik": report,
+        "limits": limits,
+        "calibration": {"rotation": np.eye(3).tolist()},
+        "calibration_source": "request",
+    }
     RobotCommands.model_validate(document)
     for change, match in (
         ({"points": [point, point]}, "strictly increasing"),

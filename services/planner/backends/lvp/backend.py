@@ -40,14 +40,14 @@ DtypeName = Literal["auto", "bfloat16", "float16", "float32"]
 
 
 def resolve_device(name: DeviceName) -> torch.device:
-    """"auto": the first CUDA device when there is one, else the CPU."""
+    """ "auto": the first CUDA device when there is one, else the CPU."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
 
 
 def resolve_dtype(name: DtypeName, device: torch.device) -> torch.dtype:
-    """"auto": bfloat16 on CUDA, float32 on the CPU."""
+    """ "auto": bfloat16 on CUDA, float32 on the CPU."""
     if name == "auto":
         return torch.bfloat16 if device.type == "cuda" else torch.float32
     return DTYPES[name]
@@ -67,8 +67,17 @@ class LvpBackend(PlannerBackend):
 
     name = "lvp"
 
-    def __init__(self, models: LvpModels, *, device: torch.device, batch_guidance: bool = False, max_batch: int = 4,
-                 width: int = WIDTH, height: int = HEIGHT, num_frames: int = FRAMES_PER_STAGE) -> None:
+    def __init__(
+        self,
+        models: LvpModels,
+        *,
+        device: torch.device,
+        batch_guidance: bool = False,
+        max_batch: int = 4,
+        width: int = WIDTH,
+        height: int = HEIGHT,
+        num_frames: int = FRAMES_PER_STAGE,
+    ) -> None:
         """`models` on `device` (the encoders may live on the CPU: they move to `device` only while encoding).
         `width`/`height` in pixels (multiples of 16), `num_frames` = 1 + 4k frames per stage; tests shrink them,
         production keeps 832 x 480 x 49."""
@@ -85,50 +94,85 @@ class LvpBackend(PlannerBackend):
         self.vae_stride = models.vae.config.scale_factor_temporal
 
     @classmethod
-    def load(cls, model_dir: Path | None, *, config_dir: Path = CONFIG_DIR, device: DeviceName = "auto",
-             dtype: DtypeName = "auto", batch_guidance: bool = False, offload_encoders: bool = False,
-             max_batch: int = 4, width: int = WIDTH, height: int = HEIGHT,
-             num_frames: int = FRAMES_PER_STAGE) -> "LvpBackend":
+    def load(
+        cls,
+        model_dir: Path | None,
+        *,
+        config_dir: Path = CONFIG_DIR,
+        device: DeviceName = "auto",
+        dtype: DtypeName = "auto",
+        batch_guidance: bool = False,
+        offload_encoders: bool = False,
+        max_batch: int = 4,
+        width: int = WIDTH,
+        height: int = HEIGHT,
+        num_frames: int = FRAMES_PER_STAGE,
+    ) -> "LvpBackend":
         """Load the model from `model_dir` (see `layout.EXPECTED_LAYOUTS`) and build the backend.
         `offload_encoders` keeps UMT5 and CLIP in CPU memory between encodings (saves ~12 GB of GPU memory)."""
         target = resolve_device(device)
         encoder_device = torch.device("cpu") if offload_encoders else target
-        models = load_models(model_dir, config_dir=config_dir, device=target, dtype=resolve_dtype(dtype, target),
-                             encoder_device=encoder_device)
-        return cls(models, device=target, batch_guidance=batch_guidance, max_batch=max_batch, width=width,
-                   height=height, num_frames=num_frames)
+        models = load_models(
+            model_dir,
+            config_dir=config_dir,
+            device=target,
+            dtype=resolve_dtype(dtype, target),
+            encoder_device=encoder_device,
+        )
+        return cls(
+            models,
+            device=target,
+            batch_guidance=batch_guidance,
+            max_batch=max_batch,
+            width=width,
+            height=height,
+            num_frames=num_frames,
+        )
 
     @classmethod
     def from_settings(cls, settings: Settings | None = None) -> "LvpBackend":
         """The backend as `LVP_MODEL_DIR` and the `LVP_PLANNER_*` settings describe it."""
         settings = settings or get_settings()
-        return cls.load(settings.model_dir, config_dir=settings.model_config_dir or CONFIG_DIR,
-                        device=settings.planner_device, dtype=settings.planner_dtype,
-                        batch_guidance=settings.planner_batch_guidance,
-                        offload_encoders=settings.planner_offload_encoders, max_batch=settings.planner_max_batch)
+        return cls.load(
+            settings.model_dir,
+            config_dir=settings.model_config_dir or CONFIG_DIR,
+            device=settings.planner_device,
+            dtype=settings.planner_dtype,
+            batch_guidance=settings.planner_batch_guidance,
+            offload_encoders=settings.planner_offload_encoders,
+            max_batch=settings.planner_max_batch,
+        )
 
     def generate(self, inp: StageInput, on_progress: ProgressCallback) -> StageOutput:
         return self.generate_candidates(inp, [inp.seed], on_progress)[0]
 
-    def generate_candidates(self, inp: StageInput, seeds: list[int],
-                            on_progress: ProgressCallback) -> list[StageOutput]:
-        history = self.check_inputs(inp)                                             # 1. check inputs
+    def generate_candidates(
+        self, inp: StageInput, seeds: list[int], on_progress: ProgressCallback
+    ) -> list[StageOutput]:
+        history = self.check_inputs(inp)  # 1. check inputs
         text, empty_text, image = self.encode_conditions(inp.instruction, history[0])  # 2. encode text, image
-        context = self.encode_video(history)                                         # 3. encode the history
+        context = self.encode_video(history)  # 3. encode the history
         guidance = Guidance(text=inp.text_guidance, history=inp.history_guidance)
-        chunks = [seeds[i:i + self.max_batch] for i in range(0, len(seeds), self.max_batch)]
+        chunks = [seeds[i : i + self.max_batch] for i in range(0, len(seeds), self.max_batch)]
         outputs: list[StageOutput] = []
         for number, chunk in enumerate(chunks):
-            scheduler = new_scheduler()                                              # 4. set timesteps
+            scheduler = new_scheduler()  # 4. set timesteps
             set_timesteps(scheduler, inp.steps, self.device)
             latents, cond = self.prepare_latents(context, text, empty_text, image, chunk)  # 5. history + noise
+
             def progress(fraction: float, number: int = number) -> None:
                 on_progress((number + fraction) / len(chunks))
+
             latents = self.sampler.sample(latents, cond, guidance, scheduler, progress)  # 6. denoise
-            for index in range(len(chunk)):                                          # 7. decode, one at a time
-                video = self.decode_unit(latents[index:index + 1])
-                outputs.append(StageOutput(frames=to_uint8(video), state={"history_frames": len(history)},
-                                           tail=video[len(video) - inp.keep_frames:]))
+            for index in range(len(chunk)):  # 7. decode, one at a time
+                video = self.decode_unit(latents[index : index + 1])
+                outputs.append(
+                    StageOutput(
+                        frames=to_uint8(video),
+                        state={"history_frames": len(history)},
+                        tail=video[len(video) - inp.keep_frames :],
+                    )
+                )
         return outputs
 
     def check_inputs(self, inp: StageInput) -> np.ndarray:
@@ -140,23 +184,25 @@ class LvpBackend(PlannerBackend):
         if inp.steps < 1:
             raise InvalidInput(f"steps must be at least 1, got {inp.steps}")
         if inp.text_guidance < 0 or inp.history_guidance < 0:
-            raise InvalidInput(f"guidance weights must be >= 0, got text {inp.text_guidance}, "
-                               f"history {inp.history_guidance}")
+            raise InvalidInput(
+                f"guidance weights must be >= 0, got text {inp.text_guidance}, history {inp.history_guidance}"
+            )
         if not 1 <= inp.keep_frames < self.num_frames:
             raise InvalidInput(f"keep_frames must be 1..{self.num_frames - 1}, got {inp.keep_frames}")
         if inp.history is None:
             return unit_frames(inp.image[None])
         count = len(inp.history)
         if count not in HISTORY_FRAMES or count >= self.num_frames:
-            raise InvalidInput(f"history_frames must be 1, 5, 9, 13, 17 or 21 and below {self.num_frames}, "
-                               f"got {count}")
+            raise InvalidInput(f"history_frames must be 1, 5, 9, 13, 17 or 21 and below {self.num_frames}, got {count}")
         if inp.history.shape[1:] != frame or inp.history.dtype not in (np.uint8, np.float32):
-            raise InvalidInput(f"history frames must be {frame} float32 or uint8, got {inp.history.shape[1:]} "
-                               f"{inp.history.dtype}")
+            raise InvalidInput(
+                f"history frames must be {frame} float32 or uint8, got {inp.history.shape[1:]} {inp.history.dtype}"
+            )
         return unit_frames(inp.history)
 
-    def encode_conditions(self, instruction: str,
-                          first_frame: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def encode_conditions(
+        self, instruction: str, first_frame: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(instruction [1, 512, D], empty prompt [1, 512, D], CLIP features of `first_frame` [1, 257, 1280]),
         all in the transformer's dtype on its device; `first_frame` float32 in [0, 1]. Text embeddings are cached
         per text."""
@@ -165,8 +211,9 @@ class LvpBackend(PlannerBackend):
         image = self.image_encoder(first_frame)
         return text.to(dtype), empty.to(dtype), image.to(dtype)
 
-    def prepare_latents(self, context: torch.Tensor, text: torch.Tensor, empty_text: torch.Tensor,
-                        image: torch.Tensor, seeds: list[int]) -> tuple[torch.Tensor, Conditioning]:
+    def prepare_latents(
+        self, context: torch.Tensor, text: torch.Tensor, empty_text: torch.Tensor, image: torch.Tensor, seeds: list[int]
+    ) -> tuple[torch.Tensor, Conditioning]:
         """Latents [len(seeds), 16, F, h, w] with the history `context` and each candidate's noise drawn from its
         seed, and the conditioning whose history noise continues each candidate's generator."""
         latent_frames = 1 + (self.num_frames - 1) // self.vae_stride

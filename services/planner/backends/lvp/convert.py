@@ -73,6 +73,7 @@ def write_shards(weights: Weights, folder: Path, dtype_for: DtypeFor, shard_byte
 
 def _link_tree(source: Path, target: Path) -> None:
     """Copy a folder, hard-linking files where the filesystem allows (the encoders are ~16 GB)."""
+
     def link_or_copy(src: str, dst: str) -> None:
         try:
             os.link(src, dst)
@@ -82,8 +83,15 @@ def _link_tree(source: Path, target: Path) -> None:
     shutil.copytree(source, target, copy_function=link_or_copy)
 
 
-def convert(model_dir: Path | None, out: Path, *, config_dir: Path = CONFIG_DIR, dtype: torch.dtype = torch.bfloat16,
-            shard_bytes: int = 5 * 2**30, trust_pickle: bool = False) -> Path:
+def convert(
+    model_dir: Path | None,
+    out: Path,
+    *,
+    config_dir: Path = CONFIG_DIR,
+    dtype: torch.dtype = torch.bfloat16,
+    shard_bytes: int = 5 * 2**30,
+    trust_pickle: bool = False,
+) -> Path:
     """Write the diffusers-format folder `out` from the original layout in `model_dir`: the transformer in
     `dtype` (its float32 modules stay float32), the VAE in float32, the encoders and tokenizer as they are.
     Every tensor is checked against the configs first; `out` appears only when complete."""
@@ -99,8 +107,11 @@ def convert(model_dir: Path | None, out: Path, *, config_dir: Path = CONFIG_DIR,
     for part, part_dtype in ((TRANSFORMER_DIR, dtype), (VAE_DIR, torch.float32)):
         write_shards(sources[part], partial / part, fp32_rule(modules[part], part_dtype), shard_bytes)
         shutil.copy2(config_dir / part / "config.json", partial / part / "config.json")
-    for part, source in ((TEXT_ENCODER_DIR, files.text_encoder), (IMAGE_ENCODER_DIR, files.image_encoder),
-                         (TOKENIZER_DIR, files.tokenizer)):
+    for part, source in (
+        (TEXT_ENCODER_DIR, files.text_encoder),
+        (IMAGE_ENCODER_DIR, files.image_encoder),
+        (TOKENIZER_DIR, files.tokenizer),
+    ):
         _link_tree(source, partial / part)
     partial.rename(out)
     return out
@@ -110,20 +121,34 @@ def main(argv: list[str] | None = None) -> int:
     """`lvp convert [--model-dir DIR] --out DIR [--dtype bfloat16] [--shard-size-gb 5] [--config-dir DIR]
     [--trust-pickle]`; 0 on success, 2 when the files are missing or mismatched or `--out` exists."""
     parser = argparse.ArgumentParser(prog="lvp convert", description=__doc__)
-    parser.add_argument("--model-dir", type=Path, default=None,
-                        help="folder in the original layout (default: LVP_MODEL_DIR)")
+    parser.add_argument(
+        "--model-dir", type=Path, default=None, help="folder in the original layout (default: LVP_MODEL_DIR)"
+    )
     parser.add_argument("--out", type=Path, required=True, help="diffusers-format folder to create")
     parser.add_argument("--dtype", choices=sorted(DTYPES), default="bfloat16", help="transformer weights dtype")
     parser.add_argument("--shard-size-gb", type=float, default=5.0, help="largest safetensors shard, GiB")
-    parser.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
-                        help="folder of the parts' config.json files (default: the shipped Wan 2.1 I2V 14B 480P)")
-    parser.add_argument("--trust-pickle", action="store_true",
-                        help="allow Python objects in the checkpoint's pickle (runs code from the file: trusted only)")
+    parser.add_argument(
+        "--config-dir",
+        type=Path,
+        default=CONFIG_DIR,
+        help="folder of the parts' config.json files (default: the shipped Wan 2.1 I2V 14B 480P)",
+    )
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow Python objects in the checkpoint's pickle (runs code from the file: trusted only)",
+    )
     args = parser.parse_args(argv)
     model_dir = args.model_dir or get_settings().model_dir
     try:
-        out = convert(model_dir, args.out, config_dir=args.config_dir, dtype=DTYPES[args.dtype],
-                      shard_bytes=int(args.shard_size_gb * 2**30), trust_pickle=args.trust_pickle)
+        out = convert(
+            model_dir,
+            args.out,
+            config_dir=args.config_dir,
+            dtype=DTYPES[args.dtype],
+            shard_bytes=int(args.shard_size_gb * 2**30),
+            trust_pickle=args.trust_pickle,
+        )
     except (ModelFilesError, FileExistsError) as error:
         print(error, file=sys.stderr)
         return 2

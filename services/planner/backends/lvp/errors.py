@@ -16,6 +16,7 @@ class ModelFilesError(LVPError):
         lines = "\n".join(f"  - {problem}" for problem in problems)
         super().__init__(
             f"LVP model folder {str(model_dir)!r} cannot be loaded:\n{lines}\n{layouts}",
-            model_dir=str(model_dir), problems=problems,
+            model_dir=str(model_dir),
+            problems=problems,
         )
         self.problems = problems

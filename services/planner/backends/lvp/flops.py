@@ -21,8 +21,14 @@ from math import prod
 from typing import Any
 
 
-def transformer_flops(config: Mapping[str, Any], latent_frames: int, latent_height: int, latent_width: int,
-                      text_tokens: int = 512, image_tokens: int = 257) -> int:
+def transformer_flops(
+    config: Mapping[str, Any],
+    latent_frames: int,
+    latent_height: int,
+    latent_width: int,
+    text_tokens: int = 512,
+    image_tokens: int = 257,
+) -> int:
     """FLOPs of one forward at batch size 1 with per-token timesteps; latent size in latent pixels."""
     p_t, p_h, p_w = config["patch_size"]
     tokens = (latent_frames // p_t) * (latent_height // p_h) * (latent_width // p_w)
@@ -30,8 +36,12 @@ def transformer_flops(config: Mapping[str, Any], latent_frames: int, latent_heig
     context = text_tokens + image_tokens
     image_dim = config["image_dim"]
     self_attention = 4 * 2 * tokens * d * d + 2 * 2 * tokens * tokens * d
-    cross_attention = (2 * 2 * tokens * d * d + 2 * 2 * text_tokens * d * d
-                       + 2 * 2 * image_tokens * config["added_kv_proj_dim"] * d + 2 * 2 * tokens * context * d)
+    cross_attention = (
+        2 * 2 * tokens * d * d
+        + 2 * 2 * text_tokens * d * d
+        + 2 * 2 * image_tokens * config["added_kv_proj_dim"] * d
+        + 2 * 2 * tokens * context * d
+    )
     feed_forward = 2 * 2 * tokens * d * config["ffn_dim"]
     blocks = config["num_layers"] * (self_attention + cross_attention + feed_forward)
     patch_embedding = 2 * tokens * config["in_channels"] * prod(config["patch_size"]) * d

@@ -17,7 +17,8 @@ EXPECTED_LAYOUTS = f"""Expected one of two layouts in LVP_MODEL_DIR:
     {CHECKPOINT}                 Lightning checkpoint; DiT weights under `model.` in original Wan naming
     {VAE_FILE}               Wan 2.1 VAE state dict, original Wan naming
     {TEXT_ENCODER_DIR}/*.safetensors   UMT5-XXL encoder, transformers UMT5EncoderModel naming
-    {TOKENIZER_DIR}/                 google/umt5-xxl tokenizer files (tokenizer.json or spiece.model, tokenizer_config.json)
+    {TOKENIZER_DIR}/                 google/umt5-xxl tokenizer files (tokenizer.json or spiece.model,
+                                     tokenizer_config.json)
     {IMAGE_ENCODER_DIR}/*.safetensors  CLIP ViT-H/14 vision tower, transformers CLIPVisionModelWithProjection naming
   diffusers (written by `lvp convert`):
     {TRANSFORMER_DIR}/*.safetensors    WanTransformer3DModel, diffusers naming (shards + index)

@@ -21,7 +21,9 @@ CONFIG_DIR = Path(__file__).parent / "config"
 """The real Wan 2.1 I2V 14B 480P configs; tests pass a folder of tiny ones instead."""
 LIGHTNING_SECTION, DIT_PREFIX = "state_dict", "model."
 PARTS: dict[str, type[ModelMixin] | type[PreTrainedModel]] = {
-    "transformer": WanTransformer3DModel, "vae": AutoencoderKLWan, "text_encoder": UMT5EncoderModel,
+    "transformer": WanTransformer3DModel,
+    "vae": AutoencoderKLWan,
+    "text_encoder": UMT5EncoderModel,
     "image_encoder": CLIPVisionModelWithProjection,
 }
 """Each part's class; its config is `<config_dir>/<part>/config.json`, its weights `<model_dir>/<part>/`."""
@@ -88,8 +90,9 @@ def key_problems(module: torch.nn.Module, weights: Weights) -> list[str]:
     if unexpected:
         problems.append(f"{weights.label}: {len(unexpected)} unexpected tensors: {_names(unexpected)}")
     for name in sorted(wrong)[:_SHOWN]:
-        problems.append(f"{weights.label}: {name} has shape {list(weights.shapes[name])}, "
-                        f"the config wants {list(expected[name])}")
+        problems.append(
+            f"{weights.label}: {name} has shape {list(weights.shapes[name])}, the config wants {list(expected[name])}"
+        )
     return problems
 
 
@@ -126,8 +129,9 @@ def weight_sources(model_dir: Path | None, files: ModelFiles, trust_pickle: bool
         raise ModelFilesError(model_dir, [str(error)], EXPECTED_LAYOUTS) from error
 
 
-def checked_modules(model_dir: Path | None, sources: dict[str, Weights], config_dir: Path,
-                    other_problems: list[str]) -> dict[str, torch.nn.Module]:
+def checked_modules(
+    model_dir: Path | None, sources: dict[str, Weights], config_dir: Path, other_problems: list[str]
+) -> dict[str, torch.nn.Module]:
     """Empty modules of every part, built from `config_dir/<part>/config.json`; raises one ModelFilesError with
     every key or shape mismatch (and `other_problems`) if there is any."""
     modules = {part: empty_module(cls, config_dir / part) for part, cls in PARTS.items()}
@@ -137,9 +141,15 @@ def checked_modules(model_dir: Path | None, sources: dict[str, Weights], config_
     return modules
 
 
-def load_models(model_dir: Path | None, *, config_dir: Path = CONFIG_DIR, device: torch.device,
-                dtype: torch.dtype, encoder_device: torch.device | None = None,
-                trust_pickle: bool = False) -> LvpModels:
+def load_models(
+    model_dir: Path | None,
+    *,
+    config_dir: Path = CONFIG_DIR,
+    device: torch.device,
+    dtype: torch.dtype,
+    encoder_device: torch.device | None = None,
+    trust_pickle: bool = False,
+) -> LvpModels:
     """Load the planner from `model_dir`. The transformer and the encoders run in `dtype`, the VAE in float32;
     the text and image encoders live on `encoder_device` (default `device`). Raises one ModelFilesError that
     names every missing or mismatched file before any weight is read."""
@@ -152,9 +162,14 @@ def load_models(model_dir: Path | None, *, config_dir: Path = CONFIG_DIR, device
         tokenizer_problems.append(f"{files.tokenizer}: not a tokenizer folder ({error})")
     modules = checked_modules(model_dir, sources, config_dir, tokenizer_problems)
     encoder_device = encoder_device or device
-    placement = {"transformer": (device, dtype), "vae": (device, torch.float32),
-                 "text_encoder": (encoder_device, dtype), "image_encoder": (encoder_device, dtype)}
+    placement = {
+        "transformer": (device, dtype),
+        "vae": (device, torch.float32),
+        "text_encoder": (encoder_device, dtype),
+        "image_encoder": (encoder_device, dtype),
+    }
     for part, module in modules.items():
         materialize(module, sources[part], *placement[part])
-    return LvpModels(modules["transformer"], modules["vae"], modules["text_encoder"], tokenizer,
-                     modules["image_encoder"])
+    return LvpModels(
+        modules["transformer"], modules["vae"], modules["text_encoder"], tokenizer, modules["image_encoder"]
+    )

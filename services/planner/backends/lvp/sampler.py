@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from diffusers import UniPCMultistepScheduler
+from diffusers import UniPCMultistepScheduler, WanTransformer3DModel
 
 FLOW_SHIFT = 3.0
 TRAIN_TIMESTEPS = 1000
@@ -31,7 +31,7 @@ def shift_sigmas(sigmas: np.ndarray) -> np.ndarray:
     return FLOW_SHIFT * sigmas / (1 + (FLOW_SHIFT - 1) * sigmas)
 
 
-SIGMA_MAX = float(shift_sigmas(np.float64(1.0 - 1.0 / TRAIN_TIMESTEPS)))
+SIGMA_MAX = float(shift_sigmas(np.array(1.0 - 1.0 / TRAIN_TIMESTEPS)))
 """0.99967: the reference's scheduler builds its training sigmas `1 - linspace(1, 1/1000, 1000)[::-1]` and shifts
 them once at construction; `set_timesteps` then spaces sigmas linearly from that largest one and shifts them again
 (diffusers applies that second shift to the sigmas we pass). Upstream Wan instead starts at 0.999, shifted once."""
@@ -81,8 +81,12 @@ class Conditioning:
 
 def new_scheduler() -> UniPCMultistepScheduler:
     """A fresh scheduler: it keeps state across steps, so every stage gets its own."""
-    return UniPCMultistepScheduler(prediction_type="flow_prediction", use_flow_sigmas=True, flow_shift=FLOW_SHIFT,
-                                   num_train_timesteps=TRAIN_TIMESTEPS)
+    return UniPCMultistepScheduler(
+        prediction_type="flow_prediction",
+        use_flow_sigmas=True,
+        flow_shift=FLOW_SHIFT,
+        num_train_timesteps=TRAIN_TIMESTEPS,
+    )
 
 
 def set_timesteps(scheduler: UniPCMultistepScheduler, steps: int, device: torch.device) -> torch.Tensor:
@@ -107,13 +111,14 @@ class DiffusionForcingSampler:
     """The guidance loop around a `WanTransformer3DModel` (or anything with its forward signature, `config` and
     `dtype`: the compute dtype, which diffusers reports without the modules it keeps in float32)."""
 
-    def __init__(self, transformer: torch.nn.Module, batch_passes: bool) -> None:
+    def __init__(self, transformer: WanTransformer3DModel, batch_passes: bool) -> None:
         self.transformer = transformer
         self.batch_passes = batch_passes
         """Run the active passes as one forward of 1-3 times the candidates (faster, ~3x activation memory)."""
 
-    def token_timesteps(self, latents: torch.Tensor, t: torch.Tensor, history: int,
-                        history_t: torch.Tensor) -> torch.Tensor:
+    def token_timesteps(
+        self, latents: torch.Tensor, t: torch.Tensor, history: int, history_t: torch.Tensor
+    ) -> torch.Tensor:
         """[batch, tokens] timestep per token: `history_t` for the first `history` latent frames, `t` after."""
         _, p_h, p_w = self.transformer.config.patch_size
         batch, _, frames, height, width = latents.shape
@@ -121,29 +126,42 @@ class DiffusionForcingSampler:
         per_frame[:history] = float(history_t)
         return per_frame.repeat_interleave((height // p_h) * (width // p_w))[None].expand(batch, -1)
 
-    def _forward(self, latents: torch.Tensor, timesteps: torch.Tensor, text: torch.Tensor,
-                 image: torch.Tensor) -> torch.Tensor:
+    def _forward(
+        self, latents: torch.Tensor, timesteps: torch.Tensor, text: torch.Tensor, image: torch.Tensor
+    ) -> torch.Tensor:
         """Flow prediction (eps - z0), float32, [B, 16, F, h, w]; `text` has batch B, `image` batch 1. The I2V
         mask and image channels are zeros: LVP conditions through the clean history frames instead."""
         config, dtype = self.transformer.config, self.transformer.dtype
         batch, _, frames, height, width = latents.shape
         zeros = latents.new_zeros((batch, config.in_channels - LATENT_CHANNELS, frames, height, width))
         hidden = torch.cat([latents, zeros], dim=1).to(dtype)
-        output = self.transformer(hidden_states=hidden, timestep=timesteps, encoder_hidden_states=text.to(dtype),
-                                  encoder_hidden_states_image=image.to(dtype).expand(batch, -1, -1),
-                                  return_dict=False)[0]
+        output = self.transformer(
+            hidden_states=hidden,
+            timestep=timesteps,
+            encoder_hidden_states=text.to(dtype),
+            encoder_hidden_states_image=image.to(dtype).expand(batch, -1, -1),
+            return_dict=False,
+        )[0]
         return output.float()
 
     @torch.no_grad()
-    def predict(self, latents: torch.Tensor, t: torch.Tensor, clean_t: torch.Tensor, noise_t: torch.Tensor,
-                cond: Conditioning, guidance: Guidance, history_noise: torch.Tensor | None) -> torch.Tensor:
+    def predict(
+        self,
+        latents: torch.Tensor,
+        t: torch.Tensor,
+        clean_t: torch.Tensor,
+        noise_t: torch.Tensor,
+        cond: Conditioning,
+        guidance: Guidance,
+        history_noise: torch.Tensor | None,
+    ) -> torch.Tensor:
         """The combined prediction for `latents` ([B, 16, F, h, w], history already clean) at timestep `t`.
         `clean_t`/`noise_t`: the timesteps of clean and of fully noised history; `history_noise` ([B, 16,
         n_history, h, w]) replaces the history in the uncond_hist pass (needed when `guidance.history`)."""
         history, batch = cond.history_frames, latents.shape[0]
         clean_steps = self.token_timesteps(latents, t, history, clean_t)
         text = cond.text.expand(batch, -1, -1)
-        passes = [(1.0, latents, clean_steps, text)]
+        passes: list[tuple[float, torch.Tensor, torch.Tensor, torch.Tensor]] = [(1.0, latents, clean_steps, text)]
         if guidance.text:
             passes.append((guidance.text, latents, clean_steps, cond.empty_text.expand(batch, -1, -1)))
         if guidance.history:
@@ -152,8 +170,10 @@ class DiffusionForcingSampler:
             noised[:, :, :history] = history_noise
             passes.append((guidance.history, noised, self.token_timesteps(latents, t, history, noise_t), text))
         if self.batch_passes and len(passes) > 1:
-            stacked = [torch.cat([entry[i] for entry in passes]) for i in (1, 2, 3)]
-            outputs = list(self._forward(*stacked, cond.image).chunk(len(passes)))
+            x = torch.cat([entry[1] for entry in passes])
+            steps = torch.cat([entry[2] for entry in passes])
+            text_ = torch.cat([entry[3] for entry in passes])
+            outputs = list(self._forward(x, steps, text_, cond.image).chunk(len(passes)))
         else:
             outputs = [self._forward(x, steps, text_, cond.image) for _, x, steps, text_ in passes]
         weights = [weight for weight, *_ in passes[1:]]
@@ -162,8 +182,14 @@ class DiffusionForcingSampler:
             prediction = prediction - weight * output
         return prediction
 
-    def sample(self, latents: torch.Tensor, cond: Conditioning, guidance: Guidance,
-               scheduler: UniPCMultistepScheduler, on_progress: Callable[[float], None]) -> torch.Tensor:
+    def sample(
+        self,
+        latents: torch.Tensor,
+        cond: Conditioning,
+        guidance: Guidance,
+        scheduler: UniPCMultistepScheduler,
+        on_progress: Callable[[float], None],
+    ) -> torch.Tensor:
         """Denoise `latents` ([B, 16, F, h, w], float32) over the scheduler's timesteps; the history latents are
         reset to `cond.context` after every step, so they come out bit-equal to it. `on_progress(fraction)` runs
         after each step and may raise to cancel."""

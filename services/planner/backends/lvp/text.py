@@ -27,8 +27,9 @@ class TextEncoder:
     prompt's tokens (end-of-text included, after `clean_prompt`), zeros after them. Results are cached, most recent
     `cache_size`."""
 
-    def __init__(self, model: UMT5EncoderModel, tokenizer: PreTrainedTokenizerBase, device: torch.device,
-                 cache_size: int = 32) -> None:
+    def __init__(
+        self, model: UMT5EncoderModel, tokenizer: PreTrainedTokenizerBase, device: torch.device, cache_size: int = 32
+    ) -> None:
         self.model, self.tokenizer, self.device = model, tokenizer, device
         self.cache_size = cache_size
         self._cache: OrderedDict[str, torch.Tensor] = OrderedDict()
@@ -45,8 +46,15 @@ class TextEncoder:
 
     @torch.no_grad()
     def _encode(self, text: str) -> torch.Tensor:
-        tokens = self.tokenizer([clean_prompt(text)], padding="max_length", max_length=TEXT_TOKENS, truncation=True,
-                                add_special_tokens=True, return_attention_mask=True, return_tensors="pt")
+        tokens = self.tokenizer(
+            [clean_prompt(text)],
+            padding="max_length",
+            max_length=TEXT_TOKENS,
+            truncation=True,
+            add_special_tokens=True,
+            return_attention_mask=True,
+            return_tensors="pt",
+        )
         ids, mask = tokens.input_ids.to(self.device), tokens.attention_mask.to(self.device)
         with running_on(self.model, self.device) as model:
             hidden = model(input_ids=ids, attention_mask=mask).last_hidden_state

@@ -23,8 +23,9 @@ class UnreadableFile(Exception):
 class Weights:
     """Tensors by name; `shapes` is known without reading data, `read` loads one tensor."""
 
-    def __init__(self, label: str, shapes: dict[str, tuple[int, ...]],
-                 reader: Callable[[str, torch.device], torch.Tensor]) -> None:
+    def __init__(
+        self, label: str, shapes: dict[str, tuple[int, ...]], reader: Callable[[str, torch.device], torch.Tensor]
+    ) -> None:
         """`reader(name, device)` returns the tensor, on `device` where the format can read it there."""
         self.label = label
         """The file or folder the tensors come from, for error messages."""
@@ -52,25 +53,32 @@ class Weights:
         return cls(str(folder), shapes, read)
 
     @classmethod
-    def from_torch(cls, path: Path, section: str | None = None, prefix: str = "",
-                   trust_pickle: bool = False) -> "Weights":
+    def from_torch(
+        cls, path: Path, section: str | None = None, prefix: str = "", trust_pickle: bool = False
+    ) -> "Weights":
         """A `torch.save` file, memory-mapped. `section` picks a sub-dict (a Lightning checkpoint's
         "state_dict"); only keys starting with `prefix` are kept, without it. Arbitrary pickled objects are
         refused unless `trust_pickle` (they can run code when loaded)."""
         try:
             loaded = torch.load(path, map_location="cpu", mmap=True, weights_only=not trust_pickle)
         except pickle.UnpicklingError as error:
-            raise UnreadableFile(path, "holds Python objects besides tensors; if the file is trusted, "
-                                       "run `lvp convert --trust-pickle` once") from error
+            raise UnreadableFile(
+                path,
+                "holds Python objects besides tensors; if the file is trusted, run `lvp convert --trust-pickle` once",
+            ) from error
         except (RuntimeError, OSError) as error:
             raise UnreadableFile(path, f"not a torch checkpoint ({error})") from error
         tensors = loaded.get(section) if section else loaded
         if not isinstance(tensors, dict):
             raise UnreadableFile(path, f"no {section!r} dict inside" if section else "not a dict of tensors")
-        kept = {name[len(prefix):]: tensor for name, tensor in tensors.items()
-                if name.startswith(prefix) and isinstance(tensor, torch.Tensor)}
-        return cls(str(path), {name: tuple(tensor.shape) for name, tensor in kept.items()},
-                   lambda name, device: kept[name])
+        kept = {
+            name[len(prefix) :]: tensor
+            for name, tensor in tensors.items()
+            if name.startswith(prefix) and isinstance(tensor, torch.Tensor)
+        }
+        return cls(
+            str(path), {name: tuple(tensor.shape) for name, tensor in kept.items()}, lambda name, device: kept[name]
+        )
 
     def renamed(self, converter: Converter) -> "Weights":
         """The same tensors under the names `converter` gives them. The converter sees one empty marker tensor
@@ -81,8 +89,11 @@ class Weights:
         source = {new: by_marker[id(marker)] for new, marker in converted.items() if id(marker) in by_marker}
         if len(source) != len(converted) or len(set(source.values())) != len(self.shapes):
             raise UnreadableFile(Path(self.label), "the key converter merged, split or changed tensors")
-        return Weights(self.label, {new: self.shapes[old] for new, old in source.items()},
-                       lambda name, device: self._reader(source[name], device))
+        return Weights(
+            self.label,
+            {new: self.shapes[old] for new, old in source.items()},
+            lambda name, device: self._reader(source[name], device),
+        )
 
     def read(self, name: str, device: torch.device, dtype_for: DtypeFor) -> torch.Tensor:
         """One tensor on `device`; floating tensors cast to `dtype_for(name)` (cast and copy in one pass)."""

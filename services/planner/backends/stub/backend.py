@@ -7,7 +7,15 @@ where stage k ended: its first h frames are the history it is given, its hand co
 import numpy as np
 
 from services.planner.backends.base import (
-    FPS, FRAMES_PER_STAGE, HEIGHT, WIDTH, PlannerBackend, ProgressCallback, StageInput, StageOutput, unit_frames,
+    FPS,
+    FRAMES_PER_STAGE,
+    HEIGHT,
+    WIDTH,
+    PlannerBackend,
+    ProgressCallback,
+    StageInput,
+    StageOutput,
+    unit_frames,
 )
 from services.planner.backends.stub.hand_model import HandGeometry, pose_hand
 from services.planner.backends.stub.motion import Motion, MotionPlanner
@@ -30,17 +38,36 @@ class StubBackend(PlannerBackend):
         frames, depth = self._render(inp, hand, Look(SKINS[look[0]], SLEEVES[look[1]]), len(history), on_progress)
         reference = None if previous is None else np.asarray(previous.tail[-len(history)].palm_quaternion_wxyz)
         quaternions = palm_quaternions(hand.keypoints, reference)
-        truth = hand_truth(inp.stage, FPS, WIDTH, HEIGHT, inp.intrinsics, hand.keypoints, quaternions,
-                           track.closure, motion.close_frames, motion.open_frames, motion.name)
-        state = StubState(skin=look[0], sleeve=look[1], holding=motion.holding, height=motion.height, tail=[
-            TailFrame(position=p.tolist(), quaternion_wxyz=q.tolist(), closure=float(c), palm_quaternion_wxyz=r.tolist())
-            for p, q, c, r in zip(track.position, track.quaternion, track.closure, quaternions)
-        ][-MAX_HISTORY:])
+        truth = hand_truth(
+            inp.stage,
+            FPS,
+            WIDTH,
+            HEIGHT,
+            inp.intrinsics,
+            hand.keypoints,
+            quaternions,
+            track.closure,
+            motion.close_frames,
+            motion.open_frames,
+            motion.name,
+        )
+        state = StubState(
+            skin=look[0],
+            sleeve=look[1],
+            holding=motion.holding,
+            height=motion.height,
+            tail=[
+                TailFrame(
+                    position=p.tolist(), quaternion_wxyz=q.tolist(), closure=float(c), palm_quaternion_wxyz=r.tolist()
+                )
+                for p, q, c, r in zip(track.position, track.quaternion, track.closure, quaternions)
+            ][-MAX_HISTORY:],
+        )
         return StageOutput(
             frames=frames,
             state=state.model_dump(mode="json"),
             artifacts={TRUTH_JSON: truth.model_dump_json(by_alias=True).encode(), DEPTH_PNG: depth_png(depth)},
-            tail=unit_frames(frames[FRAMES_PER_STAGE - inp.keep_frames:]),
+            tail=unit_frames(frames[FRAMES_PER_STAGE - inp.keep_frames :]),
         )
 
     @staticmethod
@@ -53,10 +80,15 @@ class StubBackend(PlannerBackend):
         if inp.history is None or len(inp.history) == 0:
             return None
         h = len(inp.history)
-        if (inp.history.shape[1:] != (HEIGHT, WIDTH, 3) or inp.history.dtype not in (np.uint8, np.float32)
-                or h > MAX_HISTORY):
-            raise InvalidInput(f"history must be (1..{MAX_HISTORY}, {HEIGHT}, {WIDTH}, 3) uint8 or float32, "
-                               f"got {inp.history.shape} {inp.history.dtype}")
+        if (
+            inp.history.shape[1:] != (HEIGHT, WIDTH, 3)
+            or inp.history.dtype not in (np.uint8, np.float32)
+            or h > MAX_HISTORY
+        ):
+            raise InvalidInput(
+                f"history must be (1..{MAX_HISTORY}, {HEIGHT}, {WIDTH}, 3) uint8 or float32, "
+                f"got {inp.history.shape} {inp.history.dtype}"
+            )
         if not inp.previous_state:
             raise InvalidInput("the stub backend continues a stage only from the state of a previous stub stage")
         try:
@@ -75,16 +107,20 @@ class StubBackend(PlannerBackend):
         if previous is None:
             look = int(rng.integers(len(SKINS))), int(rng.integers(len(SLEEVES)))
             return planner.plan(rng, 0, None, False, 0.0), HandTrack.empty(), look
-        tail = previous.tail[-len(inp.history):]  # type: ignore[arg-type]
-        history = HandTrack(np.array([f.position for f in tail]), np.array([f.quaternion_wxyz for f in tail]),
-                            np.array([f.closure for f in tail]))
+        tail = previous.tail[-len(inp.history) :]  # type: ignore[arg-type]
+        history = HandTrack(
+            np.array([f.position for f in tail]),
+            np.array([f.quaternion_wxyz for f in tail]),
+            np.array([f.closure for f in tail]),
+        )
         start = history.key(len(history) - 1, len(history) - 1)
         motion = planner.plan(rng, len(history), start, previous.holding, previous.height)
         return motion, history, (previous.skin, previous.sleeve)
 
     @staticmethod
-    def _render(inp: StageInput, hand: HandGeometry, look: Look, h: int, on_progress: ProgressCallback
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def _render(
+        inp: StageInput, hand: HandGeometry, look: Look, h: int, on_progress: ProgressCallback
+    ) -> tuple[np.ndarray, np.ndarray]:
         """All frames (history copied, the rest drawn over the image) and the depth (m) of frame 0."""
         renderer = HandRenderer(inp.intrinsics, WIDTH, HEIGHT)
         frames = np.empty((FRAMES_PER_STAGE, HEIGHT, WIDTH, 3), np.uint8)
@@ -96,7 +132,7 @@ class StubBackend(PlannerBackend):
         for start in range(0, FRAMES_PER_STAGE, CHUNK):
             times = range(max(start, h), min(start + CHUNK, FRAMES_PER_STAGE))
             if times:
-                renderer.render(frames[times.start:times.stop], hand, times, look)
+                renderer.render(frames[times.start : times.stop], hand, times, look)
             for i in range(start, min(start + CHUNK, FRAMES_PER_STAGE)):
                 on_progress((i + 1) / FRAMES_PER_STAGE)
         # Frame 0 of a later stage repeats the previous stage's drawing over the same image.

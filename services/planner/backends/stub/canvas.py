@@ -49,8 +49,9 @@ class Grid:
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixels (..., 2) of camera-frame points (..., 3), meters."""
         k = self.k
-        return np.stack([k.fx * points[..., 0] / points[..., 2] + k.cx,
-                         k.fy * points[..., 1] / points[..., 2] + k.cy], axis=-1)
+        return np.stack(
+            [k.fx * points[..., 0] / points[..., 2] + k.cx, k.fy * points[..., 1] / points[..., 2] + k.cy], axis=-1
+        )
 
 
 @dataclass(frozen=True)
@@ -74,8 +75,9 @@ class Capsules:
 
     def take(self, keep: np.ndarray) -> "Capsules":
         squash = None if self.squash is None else (self.squash[0][keep], self.squash[1][keep])
-        return Capsules(self.a[keep], self.b[keep], self.radius[keep], self.volar[keep], self.nail[keep],
-                        self.crease[keep], squash)
+        return Capsules(
+            self.a[keep], self.b[keep], self.radius[keep], self.volar[keep], self.nail[keep], self.crease[keep], squash
+        )
 
 
 class Canvas:
@@ -97,8 +99,9 @@ class Canvas:
         np.copyto(self.color[block], rgb, where=closer[..., None])
         np.copyto(self.depth[block], z, where=closer)
 
-    def polygon(self, vertices: np.ndarray, normal: np.ndarray, material: Material, volar: bool,
-                dome: float = 0.0) -> None:
+    def polygon(
+        self, vertices: np.ndarray, normal: np.ndarray, material: Material, volar: bool, dome: float = 0.0
+    ) -> None:
         """Planar polygon (camera frame, m) with its normal toward the camera, `volar` if it is the palm side.
 
         `dome` (1/m) tilts the shading normal away from the centre by this much per meter of distance, so that
@@ -144,8 +147,9 @@ class Canvas:
         box = self._full_box(width, height)
         if box is not None:
             (x0, y0, x1, y1), (fx0, fy0, fx1, fy1) = box
-            depth[fy0:fy1, fx0:fx1] = cv2.resize(self.depth[y0:y1, x0:x1], (fx1 - fx0, fy1 - fy0),
-                                                 interpolation=cv2.INTER_NEAREST)
+            depth[fy0:fy1, fx0:fx1] = cv2.resize(
+                self.depth[y0:y1, x0:x1], (fx1 - fx0, fy1 - fy0), interpolation=cv2.INTER_NEAREST
+            )
         return depth
 
     def _full_box(self, width: int, height: int) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None:
@@ -170,8 +174,8 @@ def cast_capsules(canvases: list[Canvas], owner: np.ndarray, caps: Capsules, mat
     if not seen.any():
         return
     caps, owner, lo, hi = caps.take(seen), owner[seen], lo[seen], hi[seen]
-    for i, (l, h_) in zip(owner, zip(lo, hi)):
-        canvases[i].grow(*l, *h_)
+    for i, (low, high) in zip(owner, zip(lo, hi)):
+        canvases[i].grow(*low, *high)
     w, h = (hi - lo).max(axis=0)
     # One block size for all; a block that would cross the image's edge slides back inside it.
     lo = np.minimum(lo, (g.width - w, g.height - h))
@@ -188,7 +192,8 @@ def cast_capsules(canvases: list[Canvas], owner: np.ndarray, caps: Capsules, mat
             nail = caps.nail[:, None, None] & (axial > NAIL_FROM * length) & (facing < -NAIL_FACING)
         if caps.crease.any():
             crease = (caps.crease[:, :1, None] & (np.abs(axial) < CREASE_WIDTH)) | (
-                caps.crease[:, 1:, None] & (np.abs(axial - length) < CREASE_WIDTH))
+                caps.crease[:, 1:, None] & (np.abs(axial - length) < CREASE_WIDTH)
+            )
     rgb = shade(rx, ry, normal, material, weight, nail, crease)
     for p, (i, (x0, y0)) in enumerate(zip(owner, lo)):
         canvases[i].keep(x0, y0, z[p], rgb[p])

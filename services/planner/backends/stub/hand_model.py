@@ -43,25 +43,63 @@ _FLAT = ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 # only a stump, and MediaPipe lost the hand in half the closed frames. The thumb's closed angles were fitted
 # (Nelder-Mead, offline) to put its tip pad to pad with the index tip.
 FINGERS: tuple[Finger, ...] = (
-    Finger((0.022, 0.026, 0.010), (0.046, 0.033, 0.026), (0.0125, 0.0105, 0.0095),
-           ((0.75, 0.65, 0.05), (-0.60, 0.45, 0.65)), (0.0, 0.10, 0.10, 0.10), (-0.200, 0.851, 0.001, -0.004)),
-    Finger((0.027, 0.092, 0.0), (0.039, 0.023, 0.019), (0.0092, 0.0082, 0.0074),
-           _FLAT, (0.12, 0.12, 0.15, 0.08), (0.02, 0.62, 0.45, 0.20)),
-    Finger((0.006, 0.097, 0.0), (0.041, 0.025, 0.019), (0.0095, 0.0085, 0.0076),
-           _FLAT, (0.0, 0.10, 0.14, 0.08), (0.0, 0.12, 0.16, 0.10)),
-    Finger((-0.013, 0.093, 0.0), (0.038, 0.024, 0.019), (0.0088, 0.0080, 0.0072),
-           _FLAT, (-0.10, 0.12, 0.16, 0.10), (-0.04, 0.14, 0.18, 0.12)),
-    Finger((-0.029, 0.083, 0.0), (0.030, 0.019, 0.017), (0.0078, 0.0070, 0.0064),
-           _FLAT, (-0.24, 0.16, 0.18, 0.12), (-0.10, 0.18, 0.20, 0.14)),
+    Finger(
+        (0.022, 0.026, 0.010),
+        (0.046, 0.033, 0.026),
+        (0.0125, 0.0105, 0.0095),
+        ((0.75, 0.65, 0.05), (-0.60, 0.45, 0.65)),
+        (0.0, 0.10, 0.10, 0.10),
+        (-0.200, 0.851, 0.001, -0.004),
+    ),
+    Finger(
+        (0.027, 0.092, 0.0),
+        (0.039, 0.023, 0.019),
+        (0.0092, 0.0082, 0.0074),
+        _FLAT,
+        (0.12, 0.12, 0.15, 0.08),
+        (0.02, 0.62, 0.45, 0.20),
+    ),
+    Finger(
+        (0.006, 0.097, 0.0),
+        (0.041, 0.025, 0.019),
+        (0.0095, 0.0085, 0.0076),
+        _FLAT,
+        (0.0, 0.10, 0.14, 0.08),
+        (0.0, 0.12, 0.16, 0.10),
+    ),
+    Finger(
+        (-0.013, 0.093, 0.0),
+        (0.038, 0.024, 0.019),
+        (0.0088, 0.0080, 0.0072),
+        _FLAT,
+        (-0.10, 0.12, 0.16, 0.10),
+        (-0.04, 0.14, 0.18, 0.12),
+    ),
+    Finger(
+        (-0.029, 0.083, 0.0),
+        (0.030, 0.019, 0.017),
+        (0.0078, 0.0070, 0.0064),
+        _FLAT,
+        (-0.24, 0.16, 0.18, 0.12),
+        (-0.10, 0.18, 0.20, 0.14),
+    ),
 )
 """Thumb, index, middle, ring, pinky: the order of MediaPipe's keypoints 1-4, 5-8, 9-12, 13-16, 17-20."""
 
 PALM_RADIUS = 0.012
 """Half the palm's thickness: the palm is a flat slab of this half-thickness with rounded edges, meters."""
-PALM_OUTLINE = np.array([
-    (-0.018, -0.004), (0.016, -0.004), (0.024, 0.050), FINGERS[1].base[:2], FINGERS[2].base[:2],
-    FINGERS[3].base[:2], FINGERS[4].base[:2], (-0.031, 0.040),
-])
+PALM_OUTLINE = np.array(
+    [
+        (-0.018, -0.004),
+        (0.016, -0.004),
+        (0.024, 0.050),
+        FINGERS[1].base[:2],
+        FINGERS[2].base[:2],
+        FINGERS[3].base[:2],
+        FINGERS[4].base[:2],
+        (-0.031, 0.040),
+    ]
+)
 """Palm outline in the plane z = 0 of H, through the MCP joints, counterclockwise seen from the back, meters."""
 WEB_ANCHOR = np.array([0.024, 0.063, 0.0])
 """Point on the index metacarpal where the thumb-index web ends, in H, meters."""
@@ -75,11 +113,34 @@ FOREARM = ((0.022, 0.14, 0.027, 0.50), (0.12, 0.45, 0.040, 0.80))
 thickness-to-width ratio of the elliptic cross-section, meters: the bare wrist (about 5.4 x 2.7 cm), then the
 sleeve, whose rounded cuff begins 8 cm up the forearm."""
 
-LANDMARK_OFFSETS = np.array([
-    (-5.2, 6.0), (8.1, 1.7), (-1.1, -2.5), (0.4, -5.4), (0.9, -6.3), (-1.6, 2.5), (-0.1, -0.7), (-0.1, -2.8),
-    (-0.5, -3.6), (-2.0, -0.2), (-1.4, -1.9), (-1.7, -3.0), (-1.6, -3.6), (-2.0, 0.0), (-2.1, -2.7), (-2.2, -4.7),
-    (-1.7, -4.9), (-2.9, 2.0), (-2.3, 0.7), (-2.7, -2.3), (-2.7, -3.9),
-]) / 1000.0
+LANDMARK_OFFSETS = (
+    np.array(
+        [
+            (-5.2, 6.0),
+            (8.1, 1.7),
+            (-1.1, -2.5),
+            (0.4, -5.4),
+            (0.9, -6.3),
+            (-1.6, 2.5),
+            (-0.1, -0.7),
+            (-0.1, -2.8),
+            (-0.5, -3.6),
+            (-2.0, -0.2),
+            (-1.4, -1.9),
+            (-1.7, -3.0),
+            (-1.6, -3.6),
+            (-2.0, 0.0),
+            (-2.1, -2.7),
+            (-2.2, -4.7),
+            (-1.7, -4.9),
+            (-2.9, 2.0),
+            (-2.3, 0.7),
+            (-2.7, -2.3),
+            (-2.7, -3.9),
+        ]
+    )
+    / 1000.0
+)
 """Where MediaPipe's 21 landmarks lie relative to the joint centres of this hand, meters, as (x, y): in H for the
 wrist, thumb CMC and MCPs, in the frame of the phalanx that ends at the joint for the others. Fitted by least
 squares to MediaPipe (VIDEO mode) on open-handed frames of 12 seeds x 2 stages over examples/tabletop.png; with the
@@ -176,7 +237,14 @@ def pose_hand(position: np.ndarray, quaternion_wxyz: np.ndarray, closure: np.nda
         palm=to_cam(np.broadcast_to(palm, (t, *palm.shape))),
         palm_normal=rotation[:, :, 2],
         web=to_cam(web),
-        thenar=to_cam(np.stack([np.broadcast_to(THENAR_BASE, (t, 3)),
-                                points[:, 0, 0] + THENAR_REACH * (points[:, 0, 1] - points[:, 0, 0])], axis=1)),
+        thenar=to_cam(
+            np.stack(
+                [
+                    np.broadcast_to(THENAR_BASE, (t, 3)),
+                    points[:, 0, 0] + THENAR_REACH * (points[:, 0, 1] - points[:, 0, 0]),
+                ],
+                axis=1,
+            )
+        ),
         forearm=to_cam(np.broadcast_to(forearm, (t, *forearm.shape))),
     )

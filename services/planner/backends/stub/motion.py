@@ -97,8 +97,15 @@ class MotionPlanner:
                 return motion
         return draw(0.0) if start is not None else self._reach(rng, frames, origin, None, 0.0, central=True)
 
-    def _reach(self, rng: np.random.Generator, frames: np.ndarray, origin: int, start: Key | None, scale: float,
-               central: bool = False) -> Motion:
+    def _reach(
+        self,
+        rng: np.random.Generator,
+        frames: np.ndarray,
+        origin: int,
+        start: Key | None,
+        scale: float,
+        central: bool = False,
+    ) -> Motion:
         """Reach for an object at a random point of the image, close on it and lift it; `central` is the fallback
         of a first stage: a middling reach to the image centre."""
         approach = APPROACHES[1] if central else APPROACHES[rng.integers(len(APPROACHES))]
@@ -106,8 +113,9 @@ class MotionPlanner:
         u, v, size_px = rng.uniform(0.3, 0.7), rng.uniform(0.35, 0.72), rng.uniform(170.0, 240.0)
         if central:
             turn, roll, pitch, u, v, size_px = -40.0, -20.0, 10.0, 0.5, 0.55, 200.0
-        grasp = Rotation.from_euler("z", turn, degrees=True) * BASE * Rotation.from_euler("YX", [roll, pitch],
-                                                                                           degrees=True)
+        grasp = (
+            Rotation.from_euler("z", turn, degrees=True) * BASE * Rotation.from_euler("YX", [roll, pitch], degrees=True)
+        )
         if start is not None:
             turn_by = (start.rotation.inv() * grasp).as_rotvec()
             # A person turns the wrist by at most MAX_TURN between two grasps; smaller tries move less.
@@ -120,8 +128,12 @@ class MotionPlanner:
             at_object = start.position + scale * (at_object - start.position)
         else:
             back = rng.uniform(0.08, 0.16) * scale * grasp.apply([0.0, 1.0, 0.0])
-            start = Key(origin, at_object - back + rng.uniform(-0.04, 0.02) * scale * np.array([0.0, 0.0, 1.0]),
-                        grasp * _jitter(rng, 8.0 * scale), 0.0)
+            start = Key(
+                origin,
+                at_object - back + rng.uniform(-0.04, 0.02) * scale * np.array([0.0, 0.0, 1.0]),
+                grasp * _jitter(rng, 8.0 * scale),
+                0.0,
+            )
         lift = rng.uniform(0.04, 0.10) * scale
         shift = rng.uniform(0.0, 0.08) * scale * _on_table(rng.uniform(0.0, 2.0 * np.pi))
         span = frames[-1] - origin
@@ -164,8 +176,12 @@ class MotionPlanner:
             return False
         u = self.k.fx * points[..., 0] / depth + self.k.cx
         v = self.k.fy * points[..., 1] / depth + self.k.cy
-        inside = (u.min() >= MARGIN_PX) & (u.max() <= self.width - MARGIN_PX) & (v.min() >= MARGIN_PX) & (
-            v.max() <= self.height - MARGIN_PX)
+        inside = (
+            (u.min() >= MARGIN_PX)
+            & (u.max() <= self.width - MARGIN_PX)
+            & (v.min() >= MARGIN_PX)
+            & (v.max() <= self.height - MARGIN_PX)
+        )
         sight = points[:, 0] / np.linalg.norm(points[:, 0], axis=1, keepdims=True)
         facing = np.abs(np.einsum("ti,ti->t", hand.palm_normal, sight))
         return bool(inside and facing.min() >= MIN_FACING)

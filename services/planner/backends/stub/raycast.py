@@ -16,7 +16,11 @@ def _column(values: np.ndarray) -> np.ndarray:
 
 
 def capsule_hits(
-    rx: np.ndarray, ry: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    radius: np.ndarray,
     squash: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """First hit of the rays with capsules of axes a-b (P, 3) (camera frame, m) and radii (P,) (m).

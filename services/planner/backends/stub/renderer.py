@@ -35,9 +35,9 @@ class HandRenderer:
     def render(self, frames: np.ndarray, hand: HandGeometry, times: Sequence[int], look: Look) -> None:
         """Draw frame times[i] of `hand` into frames[i] ((N, H, W, 3) uint8 RGB, in place)."""
         for start in range(0, len(times), CHUNK):
-            chunk = np.asarray(times[start:start + CHUNK])
+            chunk = np.asarray(times[start : start + CHUNK])
             canvases = self._draw(hand, chunk, look)
-            for canvas, frame in zip(canvases, frames[start:start + CHUNK]):
+            for canvas, frame in zip(canvases, frames[start : start + CHUNK]):
                 canvas.composite(frame)
 
     def depth(self, hand: HandGeometry, t: int, look: Look) -> np.ndarray:
@@ -51,9 +51,20 @@ class HandRenderer:
         palm_normal = hand.palm_normal[times]
         for part, ((_, _, radius, ratio), material) in enumerate(zip(FOREARM, (look.skin, look.sleeve))):
             ends = hand.forearm[times, part]
-            cast_capsules(canvases, owner, Capsules(
-                ends[:, 0], ends[:, 1], np.full(n, radius), palm_normal, np.zeros(n, bool), np.zeros((n, 2), bool),
-                (palm_normal, np.full(n, ratio))), material)
+            cast_capsules(
+                canvases,
+                owner,
+                Capsules(
+                    ends[:, 0],
+                    ends[:, 1],
+                    np.full(n, radius),
+                    palm_normal,
+                    np.zeros(n, bool),
+                    np.zeros((n, 2), bool),
+                    (palm_normal, np.full(n, ratio)),
+                ),
+                material,
+            )
         for canvas, t in zip(canvases, times):
             _palm_faces(canvas, hand, t, look)
         # The palm's rim (one capsule per outline edge) and the thenar eminence.
@@ -62,13 +73,33 @@ class HandRenderer:
         ends = np.concatenate([np.roll(outline, -1, axis=1), hand.thenar[times, 1:]], axis=1)
         per_frame = starts.shape[1]
         radii = np.tile(np.append(np.full(per_frame - 1, PALM_RADIUS), THENAR_RADIUS), n)
-        cast_capsules(canvases, np.repeat(owner, per_frame), Capsules(
-            starts.reshape(-1, 3), ends.reshape(-1, 3), radii, np.repeat(palm_normal, per_frame, axis=0),
-            np.zeros(n * per_frame, bool), np.zeros((n * per_frame, 2), bool)), look.skin)
+        cast_capsules(
+            canvases,
+            np.repeat(owner, per_frame),
+            Capsules(
+                starts.reshape(-1, 3),
+                ends.reshape(-1, 3),
+                radii,
+                np.repeat(palm_normal, per_frame, axis=0),
+                np.zeros(n * per_frame, bool),
+                np.zeros((n * per_frame, 2), bool),
+            ),
+            look.skin,
+        )
         phalanges = hand.phalanges[times].reshape(-1, 2, 3)
-        cast_capsules(canvases, np.repeat(owner, len(_RADII)), Capsules(
-            phalanges[:, 0], phalanges[:, 1], np.tile(_RADII, n), hand.volar[times].reshape(-1, 3),
-            np.tile(_NAILS, n), np.tile(_CREASES, (n, 1))), look.skin)
+        cast_capsules(
+            canvases,
+            np.repeat(owner, len(_RADII)),
+            Capsules(
+                phalanges[:, 0],
+                phalanges[:, 1],
+                np.tile(_RADII, n),
+                hand.volar[times].reshape(-1, 3),
+                np.tile(_NAILS, n),
+                np.tile(_CREASES, (n, 1)),
+            ),
+            look.skin,
+        )
         return canvases
 
 

@@ -26,9 +26,16 @@ SKINS: tuple[Material, ...] = (
 )
 """Light to dark brown skin tones, slightly pink; the palm side is lighter, nails pinker and lighter. (A mid brown
 between the last two matched an oak table so closely that MediaPipe lost the hand on it.)"""
-SLEEVES: tuple[Material, ...] = tuple(Material.cloth(c) for c in (
-    (0.16, 0.22, 0.38), (0.55, 0.56, 0.58), (0.90, 0.90, 0.88), (0.20, 0.36, 0.26), (0.62, 0.16, 0.16),
-))
+SLEEVES: tuple[Material, ...] = tuple(
+    Material.cloth(c)
+    for c in (
+        (0.16, 0.22, 0.38),
+        (0.55, 0.56, 0.58),
+        (0.90, 0.90, 0.88),
+        (0.20, 0.36, 0.26),
+        (0.62, 0.16, 0.16),
+    )
+)
 """Navy, grey, white, green and red shirt sleeves."""
 
 
@@ -50,8 +57,15 @@ CREASE_DARKNESS = 0.82
 """Light reaching the skin in a joint crease, relative to elsewhere."""
 
 
-def shade(rx: np.ndarray, ry: np.ndarray, normal: tuple[np.ndarray, np.ndarray, np.ndarray], material: Material,
-          weight: np.ndarray | float, nail: np.ndarray | None, crease: np.ndarray | None) -> np.ndarray:
+def shade(
+    rx: np.ndarray,
+    ry: np.ndarray,
+    normal: tuple[np.ndarray, np.ndarray, np.ndarray],
+    material: Material,
+    weight: np.ndarray | float,
+    nail: np.ndarray | None,
+    crease: np.ndarray | None,
+) -> np.ndarray:
     """uint8 RGB (..., h, w, 3) of blocks of surface with unit `normal` lit by LIGHT (Lambert + Blinn).
 
     rx (..., 1, w) and ry (..., h, 1) are the blocks' rays (raycast). `weight` blends the albedo from the

@@ -26,4 +26,6 @@ class StubState(Contract):
     sleeve: int = Field(ge=0, lt=len(SLEEVES), description="Index of the sleeve colour (shading.SLEEVES).")
     holding: bool = Field(description="Whether the hand holds the object, so the next stage places it.")
     height: Finite = Field(ge=0, description="Height of the held object above where it was picked up, meters.")
-    tail: list[TailFrame] = Field(min_length=1, max_length=MAX_HISTORY, description="The stage's last frames, in order.")
+    tail: list[TailFrame] = Field(
+        min_length=1, max_length=MAX_HISTORY, description="The stage's last frames, in order."
+    )

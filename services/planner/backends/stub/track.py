@@ -35,8 +35,11 @@ class HandTrack:
 
     @staticmethod
     def concat(parts: list["HandTrack"]) -> "HandTrack":
-        return HandTrack(np.concatenate([p.position for p in parts]), np.concatenate([p.quaternion for p in parts]),
-                         np.concatenate([p.closure for p in parts]))
+        return HandTrack(
+            np.concatenate([p.position for p in parts]),
+            np.concatenate([p.quaternion for p in parts]),
+            np.concatenate([p.closure for p in parts]),
+        )
 
 
 @dataclass(frozen=True)

@@ -25,19 +25,44 @@ def palm_quaternions(keypoints: np.ndarray, reference: np.ndarray | None = None)
     return quats
 
 
-def hand_truth(stage: int, fps: float, width: int, height: int, intrinsics: Intrinsics, keypoints: np.ndarray,
-               quaternions: np.ndarray, closure: np.ndarray, close_frames: list[int], open_frames: list[int],
-               motion: str) -> HandTruth:
+def hand_truth(
+    stage: int,
+    fps: float,
+    width: int,
+    height: int,
+    intrinsics: Intrinsics,
+    keypoints: np.ndarray,
+    quaternions: np.ndarray,
+    closure: np.ndarray,
+    close_frames: list[int],
+    open_frames: list[int],
+    motion: str,
+) -> HandTruth:
     """HandTruth of a stage from its keypoints (T, 21, 3) (camera frame, m), palm quaternions (T, 4), closure (T,)."""
     aperture = np.linalg.norm(keypoints[:, THUMB_TIP] - keypoints[:, INDEX_TIP], axis=1)
     frames = [
-        TruthFrame(index=i, keypoints_cam=k.tolist(), wrist_position=k[0].tolist(), wrist_quaternion_wxyz=q.tolist(),
-                   aperture=float(a), closure=float(c))
+        TruthFrame(
+            index=i,
+            keypoints_cam=k.tolist(),
+            wrist_position=k[0].tolist(),
+            wrist_quaternion_wxyz=q.tolist(),
+            aperture=float(a),
+            closure=float(c),
+        )
         for i, (k, q, a, c) in enumerate(zip(keypoints, quaternions, aperture, closure))
     ]
-    return HandTruth(stage=stage, fps=fps, width=width, height=height, intrinsics=intrinsics,
-                     grasp_close_frames=close_frames, grasp_open_frames=open_frames, depth_png=DEPTH_PNG,
-                     motion=motion, frames=frames)
+    return HandTruth(
+        stage=stage,
+        fps=fps,
+        width=width,
+        height=height,
+        intrinsics=intrinsics,
+        grasp_close_frames=close_frames,
+        grasp_open_frames=open_frames,
+        depth_png=DEPTH_PNG,
+        motion=motion,
+        frames=frames,
+    )
 
 
 def depth_png(depth: np.ndarray) -> bytes:
