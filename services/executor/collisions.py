@@ -2,7 +2,7 @@
 coal), reported per point and in a summary.
 
 Pairs checked: two bodies that can move relative to each other (not on the same joint, not on a joint and its
-parent or its parent's parent, not both part of the fixed rest of the robot), not two fingers of the end effector,
+one of its three nearest ancestors, not both part of the fixed rest of the robot), not two fingers of the end effector,
 not disabled by the robot's SRDF, that are apart at the profile's comfortable posture (the meshes of some
 neighbours overlap by construction there), and the table against every moving body. The table is a
 box whose top face is the table plane, reaching forward from the profile's table front.
@@ -40,13 +40,22 @@ def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
     return model.frames[geometry.parentFrame].name
 
 
+def _ancestors(parents: list[int], joint: int, levels: int) -> set[int]:
+    out: set[int] = set()
+    for _ in range(levels):
+        joint = parents[joint]
+        out.add(joint)
+    return out
+
+
 def _checked(body: RobotBody, a: pin.GeometryObject, b: pin.GeometryObject) -> bool:
     ja, jb = a.parentJoint, b.parentJoint
     parents = body.model.parents
-    # A body and its parent's parent: between them sits one short link, of a wrist or a shoulder, whose joint
-    # limits keep them apart; the URDF's coarse hulls of the two overlap there (G1: wrist roll and wrist yaw
-    # links at some wrist pitches) and would report collisions the robot cannot have.
-    related = jb in {parents[ja], parents[parents[ja]]} or ja in {parents[jb], parents[parents[jb]]}
+    # A body and its ancestors up to three joints up: between them sit only the short links of a wrist or a
+    # shoulder, whose joint limits keep them apart; the URDF's coarse hulls overlap there (G1: wrist roll and wrist
+    # yaw links at some wrist pitches; the torso and the shoulder yaw link across the shoulder's pitch and roll
+    # links) and would report collisions the robot cannot have.
+    related = jb in _ancestors(parents, ja, 3) or ja in _ancestors(parents, jb, 3)
     # Two fingers of the end effector may touch: a gripper's jaws meet when it closes on nothing.
     fingers = body.ee_joints
     return ja != jb and not related and not (ja in fingers and jb in fingers)

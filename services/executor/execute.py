@@ -19,6 +19,7 @@ from services.executor.errors import ExecutionFailed, NotWithinLimits, WrongDime
 from services.executor.ik import DampedLeastSquaresIK
 from services.executor.model import RobotModel, load_robot
 from services.executor.path_ik import PATH_OPTIONS, PathSolution, solve_best_path
+from services.executor.profile import ParallelGripper
 from services.executor.robots import PROFILES
 from services.executor.timing import TimedTrajectory, retime
 from shared.errors import InvalidInput
@@ -53,10 +54,11 @@ def execute(request: ExecutionRequest) -> RobotCommands:
     robot = load_robot(request.robot)
     initial_q = _check_initial_q(robot, request.initial_q)
     candidates = _align(robot, request)  # 1. alignment: the request's calibration or the default placements
-    aligned, path = _solve_ik(robot, candidates, initial_q)  # 2. IK, on the placement that reaches the most
+    checker = _collision_checker(request)
+    aligned, path = _solve_ik(robot, candidates, initial_q, checker)  # 2. IK, on the placement that reaches the most
     timed = _retime(robot, aligned, path, initial_q)  # 3. timing
     end_effector = end_effector_commands(robot.profile, request.trajectory, timed.video_time)  # 4. end effector
-    collisions = _check_collisions(request, timed, end_effector)  # 5. self and table collisions
+    collisions = _check_collisions(request, checker, timed, end_effector)  # 5. self and table collisions
     commands = _document(robot, request, aligned, path, timed, end_effector, collisions)  # 6. output
     if commands.status == "failed":
         raise ExecutionFailed(commands.reason or "execution failed", commands)
@@ -92,9 +94,18 @@ def _align(robot: RobotModel, request: ExecutionRequest) -> Iterator[AlignedPath
 
 
 def _solve_ik(
-    robot: RobotModel, candidates: Iterator[AlignedPath], initial_q: np.ndarray | None
+    robot: RobotModel, candidates: Iterator[AlignedPath], initial_q: np.ndarray | None, checker: CollisionChecker
 ) -> tuple[AlignedPath, PathSolution]:
-    return solve_best_path(DampedLeastSquaresIK(robot, PATH_OPTIONS), candidates, SEED, initial_q)
+    # The search prefers a placement whose arm path keeps clear with the end effector open (the commands are checked
+    # again after timing, with the end effector's own commands): collision checks cost ~1 ms a configuration.
+    body = checker.body
+    ee = body.profile.end_effector
+    open_ee = np.array([ee.max_width]) if isinstance(ee, ParallelGripper) else np.ones(len(ee.motor_names))
+
+    def clear(path: PathSolution) -> bool:
+        return all(not checker.check(body.configuration(q, open_ee)).collisions for q in path.path)
+
+    return solve_best_path(DampedLeastSquaresIK(robot, PATH_OPTIONS), candidates, SEED, initial_q, clear)
 
 
 def _retime(
@@ -111,12 +122,18 @@ def end_effector_array(end_effector: GripperCommands | DexterousCommands) -> np.
     return np.asarray(end_effector.commands, dtype=float)
 
 
-def _check_collisions(
-    request: ExecutionRequest, timed: TimedTrajectory, end_effector: GripperCommands | DexterousCommands
-) -> CollisionReport:
+def _collision_checker(request: ExecutionRequest) -> CollisionChecker:
     body = load_body(request.robot)
-    height = body.profile.table.height if request.table_height is None else request.table_height
-    checker = CollisionChecker(body, height)
+    return CollisionChecker(body, body.profile.table.height if request.table_height is None else request.table_height)
+
+
+def _check_collisions(
+    request: ExecutionRequest,
+    checker: CollisionChecker,
+    timed: TimedTrajectory,
+    end_effector: GripperCommands | DexterousCommands,
+) -> CollisionReport:
+    body = checker.body
     configurations = np.array(
         [body.configuration(q, c) for q, c in zip(timed.positions, end_effector_array(end_effector))]
     )

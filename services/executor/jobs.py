@@ -50,7 +50,7 @@ def _execute_plan(ctx: JobContext) -> None:
     _run_and_store(
         ctx.store,
         ctx.plan_id,
-        {"robot": options.robot, "calibration": options.calibration},
+        {"robot": options.robot, "calibration": options.calibration, "table_height": options.table_height},
         lambda data: ctx.put("commands.json", data),
     )
 
@@ -71,7 +71,7 @@ def _execute_candidate(ctx: JobContext) -> None:
         _run_and_store(
             ctx.store,
             ctx.plan_id,
-            {"robot": options.robot, "calibration": options.calibration},
+            {"robot": options.robot, "calibration": options.calibration, "table_height": options.table_height},
             lambda data: ctx.put(f"{folder}/commands.json", data),
             folder,
         )

@@ -10,7 +10,7 @@ Given several candidate target paths (the default calibration's placements), `so
 that reaches every waypoint, else the one that reaches the most."""
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,19 +116,28 @@ def solve_best_path(
     candidates: Iterable[AlignedPath],
     seed: int,
     initial_q: np.ndarray | None = None,
+    clear: Callable[[PathSolution], bool] = lambda path: True,
 ) -> tuple[AlignedPath, PathSolution]:
-    """The first candidate path that reaches every waypoint, else the first that reaches the most, with its
-    solution. Candidates are taken one at a time (a lazy iterable aligns only those tried). Each is solved with a
-    fresh generator seeded with `seed`, so the kept solution is the one its targets get when solved alone (a
-    request carrying that calibration gets the same commands)."""
+    """The first candidate path that reaches every waypoint and is `clear` (e.g. of collisions), else the first
+    that reaches the most (a clear one before one that is not, among those that reach as many), with its solution.
+    Candidates are taken one at a time (a lazy iterable aligns only those tried). Each is solved with a fresh
+    generator seeded with `seed`, so the kept solution is the one its targets get when solved alone (a request
+    carrying that calibration gets the same commands)."""
     best: tuple[AlignedPath, PathSolution] | None = None
+    best_clear = False
     for candidate in candidates:
-        # A later candidate must reach strictly more waypoints than the best so far to replace it.
-        bound = None if best is None else sum(not s.reached for s in best[1].solutions) - 1
+        # A later candidate must reach more waypoints than the best so far to replace it, or as many and be clear
+        # where the best is not.
+        unreached = None if best is None else sum(not s.reached for s in best[1].solutions)
+        bound = None if unreached is None else unreached - (1 if best_clear else 0)
         path = solve_path(solver, candidate.targets, np.random.default_rng(seed), initial_q, max_unreached=bound)
-        if path is not None:
-            best = candidate, path
-            if path.reached_fraction == 1.0:
+        if path is None:
+            continue
+        is_clear = clear(path)
+        fewer = unreached is None or sum(not s.reached for s in path.solutions) < unreached
+        if fewer or (is_clear and not best_clear):
+            best, best_clear = (candidate, path), is_clear
+            if path.reached_fraction == 1.0 and is_clear:
                 break
     if best is None:
         raise ValueError("solve_best_path needs at least one candidate")

@@ -15,6 +15,10 @@ _OPTION_FIELDS = {
     "intrinsics": {"type": "string", "description": 'JSON: {"fx": .., "fy": .., "cx": .., "cy": ..} (pixels)'},
     "calibration": {"type": "string", "description": 'JSON: {"rotation": [[..],[..],[..]], "translation": [..]}'},
     "hand": {"type": "string", "enum": ["right", "left"], "default": "right"},
+    "table_height": {
+        "type": "number",
+        "description": "Table plane height (m, z in the robot frame); default: the robot's",
+    },
     "samples": {
         "type": "integer",
         "minimum": 1,
@@ -69,6 +73,6 @@ EXTRACTION_REQUEST_BODY = _body(
             "description": "MP4 or MOV; at most 200 MiB, 2000 frames, 3840 pixels a side",
         },
         "depth": _DEPTH,
-        **{k: _OPTION_FIELDS[k] for k in ("robot", "intrinsics", "calibration", "hand")},
+        **{k: _OPTION_FIELDS[k] for k in ("robot", "intrinsics", "calibration", "hand", "table_height")},
     },
 )

@@ -57,6 +57,11 @@ class PlanOptions(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the uploaded image, pixels.")
     calibration: Calibration | None = Field(None, description="Camera-to-robot transform; default: robot profile's.")
     hand: HandSide = Field("right", description="Which hand the extractor tracks.")
+    table_height: Finite | None = Field(
+        None,
+        description="Height (m) of the table plane in the robot frame R (z up) that the commands are checked "
+        "against; null: the robot profile's.",
+    )
     samples: Integer = Field(
         1,
         ge=1,
@@ -89,6 +94,7 @@ class ExtractionForm(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the video's frames, pixels.")
     calibration: Calibration | None = None
     hand: HandSide = "right"
+    table_height: Finite | None = None
 
 
 class PlanRequest(PlanOptions):

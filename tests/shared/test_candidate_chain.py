@@ -21,6 +21,7 @@ def test_candidates_wait_for_their_stage_and_the_next_stage_for_the_choice() -> 
         ("select-2", ["executor-2-1", "executor-2-2"]),
         ("extractor", None),
         ("executor", None),
+        ("replay", None),
     ]
     assert {job.queue for job in jobs if job.name.startswith(("extractor-", "select-"))} == {"extractor"}
     assert [job.candidate for job in jobs if job.name.startswith("extractor-1-")] == [1, 2]
