@@ -61,8 +61,10 @@ CMD ["python", "-m", "services.extractor.worker"]
 FROM base AS executor
 # Pinocchio's wheels link the OpenMP runtime; the replay renders headless through EGL on Mesa (llvmpipe when there
 # is no GPU): libegl1 (the loader), libegl-mesa0 (Mesa's EGL), libgl1-mesa-dri (the drivers), libgl1 (PyOpenGL).
+# pyrender imports its pyglet viewer at import, and pyglet loads the X11 client libraries then (no display needed).
 RUN apt-get update \
  && apt-get install -y --no-install-recommends libgomp1 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 \
+    libx11-6 libxext6 libxrender1 libxi6 libxinerama1 libxrandr2 libxcursor1 libxxf86vm1 libxfixes3 \
  && rm -rf /var/lib/apt/lists/*
 RUN pip install -r requirements/executor.txt
 COPY . .
