@@ -220,22 +220,3 @@ def _image_aperture_ratio(track: HandTrack, measured: np.ndarray) -> np.ndarray:
 def _mirrored(keypoints: np.ndarray, hand: HandSide) -> np.ndarray:
     """A left hand mirrored (x -> -x) into a right hand, which the Inspire right-hand model can follow."""
     return keypoints if hand == "right" else keypoints * np.array([-1.0, 1.0, 1.0])
-
-
-_default: Extractor | None = None
-
-
-def extract(
-    video: bytes | np.ndarray,
-    intrinsics: Intrinsics | None = None,
-    intrinsics_source: IntrinsicsSource | None = None,
-    depth_png: bytes | None = None,
-    hand: HandSide = "right",
-    fps: float | None = None,
-    on_progress: ProgressCallback | None = None,
-) -> HandTrajectory:
-    """Extract with a process-wide Extractor built on first use (see Extractor.extract)."""
-    global _default
-    if _default is None:
-        _default = Extractor()
-    return _default.extract(video, intrinsics, intrinsics_source, depth_png, hand, fps, on_progress)

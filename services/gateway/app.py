@@ -16,6 +16,7 @@ from fastapi.openapi.utils import get_openapi
 from services.gateway import problems
 from services.gateway.body_limit import BodyLimit
 from services.gateway.connections import connect_gateway, connect_gateway_async
+from services.gateway.executor_answers import ANSWER_TIMEOUT_S
 from services.gateway.head import HeadAsGet
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
@@ -45,7 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.redis = connect_gateway(settings)
         app.state.aredis = connect_gateway_async(settings)
-        app.state.answers = connect_gateway(settings, command_timeout_s=executions.ANSWER_TIMEOUT_S + 5)
+        app.state.answers = connect_gateway(settings, command_timeout_s=ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
         tasks = [

@@ -5,45 +5,22 @@ its answer, so the executor's models stay loaded in one place.
 """
 
 import json
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Body
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
-from redis import Redis
-from rq.job import Job
 
 from services.gateway.deps import AnswersDep, PlanDep, RedisDep, StoreDep
+from services.gateway.executor_answers import ask_executor
 from services.gateway.routes.resources import ERRORS
-from shared.errors import Conflict, ExecutorFailed, Overloaded, Relayed
-from shared.queue import queue
+from shared.errors import Conflict, Relayed
 from shared.schemas.commands import ExecutionOptions, ExecutionRequest, RobotCommands
 
 router = APIRouter(tags=["executions"])
-ANSWER_TIMEOUT_S = 30
 MAX_REQUEST_BYTES = 16 * 1024 * 1024
 """A trajectory of the longest video an extraction accepts (2000 frames) is about 6 MiB of JSON."""
 RESPONSES = {**ERRORS, 409: ERRORS[422], 503: ERRORS[422]}
-
-
-def ask_executor(answers: Redis, func: str, *args: object) -> dict[str, Any]:
-    """The executor's answer; `answers` is the client whose reads outlast ANSWER_TIMEOUT_S."""
-    job: Job = queue("executor", answers).enqueue_call(
-        func, args=args, timeout=ANSWER_TIMEOUT_S, result_ttl=60, failure_ttl=3600
-    )
-    result = job.latest_result(timeout=ANSWER_TIMEOUT_S)
-    if result is None:
-        job.cancel()
-        raise Overloaded(f"no executor answered within {ANSWER_TIMEOUT_S} s; try again", retry_after=10)
-    if result.type != result.Type.SUCCESSFUL:
-        # The job raised (or was stopped) on this request: retrying it would fail again, so no 503.
-        cause = (result.exc_string or "").strip().splitlines()[-1:] or ["stopped"]
-        raise ExecutorFailed(
-            f"the executor could not compute commands for this request ({cause[0].split(':')[0]}); the error was logged"
-        )
-    if not isinstance(result.return_value, dict):
-        raise ExecutorFailed(f"the executor answered {type(result.return_value).__name__}, not a document")
-    return result.return_value
 
 
 @router.post("/v1/executions", response_model=RobotCommands, responses=RESPONSES)

@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
 from services.gateway.deps import AnswersDep, PlanDep, StoreDep
-from services.gateway.routes.executions import ask_executor
+from services.gateway.executor_answers import ask_executor
 from services.gateway.routes.resources import problems
 from shared.errors import NotFound
 
