@@ -32,6 +32,7 @@ from services.extractor.evaluation import Figures, figures
 from services.extractor.lifting import decode_depth_png
 from services.extractor.pipeline import Extractor
 from shared.errors import StageFailed
+from shared.settings import get_settings
 from shared.video import decode_frames
 from tests.extractor.stub_stages import StubStage, make_stages
 from tests.mesh_hand.stages import make_mesh_stages
@@ -104,7 +105,7 @@ def main(seeds: int, size_seeds: int) -> None:
     cv2.setNumThreads(1)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    extractor = Extractor()
+    extractor = Extractor(get_settings().hand_model)
     print(f"extractor accuracy: {seeds} videos per hand (50th percentile), {size_seeds} per other size")
     report(
         "stub hand (developed on)", measure(extractor, videos(lambda s, r: make_stages(s, r), seeds)), "<= 1.5", True

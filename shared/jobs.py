@@ -1,9 +1,13 @@
 """What every job function shares: start, progress, cancel, success and failure, written to the plan record.
 
-A service's job function is `def job(plan_id: str, job_name: str) -> dict` and hands its core to `run_job`:
+A service's job function takes the worker's context (shared.context) first, then the two arguments every job of a
+plan's chain is enqueued with, and hands its core to `run_job`:
 
-    def run_stage(plan_id: str, job_name: str) -> dict:
-        return run_job(plan_id, job_name, _generate_stage)
+    def run_stage(worker: WorkerContext[PlannerBackend], plan_id: str, job_name: str) -> dict:
+        return run_job(worker, plan_id, job_name, partial(_generate_stage, backend=worker.core))
+
+The core gets this attempt's `JobContext` (`ctx`). A job beside the chain (an execution asked for over HTTP once
+the plan has a trajectory) goes through `run_job` too, named for the artifact it adds: see `SideJobContext`.
 
 Cancel and progress are cooperative: the core calls `ctx.progress(f)` between frames or steps, which raises
 JobCanceled once the plan was canceled. Workers never fork, so this is the only way a running job stops.
@@ -21,18 +25,17 @@ import time
 from collections.abc import Callable, Collection
 from typing import Any
 
-from redis import Redis
 from rq import get_current_job
 from rq.job import Job
 from rq.timeouts import JobTimeoutException
 
+from shared.context import WorkerContext
 from shared.errors import InsufficientStorage, JobCanceled, LVPError, Superseded
-from shared.queue import rq_job_id
+from shared.queue import plan_job, rq_job_id
 from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
-from shared.schemas.plan import JobRef, Phase
-from shared.settings import get_settings
-from shared.store import MANIFEST, LocalStore, open_store
+from shared.schemas.plan import JobRef, JobState, Phase
+from shared.store import MANIFEST, LocalStore
 
 log = logging.getLogger("lvp.jobs")
 
@@ -72,8 +75,8 @@ class JobContext:
         self.spec = record.spec
         self.job = job
         self.depends_on = depends_on
-        self.state = record.jobs[job.name]
-        self.fence = Fence(job.name, record.jobs[job.name].attempts)
+        self.state = record.jobs.get(job.name) or JobState(name=job.name)
+        self.fence = Fence(job.name, self.state.attempts)
         self._last_write = 0.0
 
     @property
@@ -163,34 +166,70 @@ class JobContext:
                 self.records.set_job(self.plan_id, self.state, force=True, fence=self.fence)
 
 
-def current_connection() -> Redis:
-    current = get_current_job()
-    if current is None:
-        raise RuntimeError("run_job must run inside an RQ job")
-    return current.connection
+class SideJobContext(JobContext):
+    """A job beside the plan's chain: it adds artifacts to the plan whatever its status and never changes the
+    plan's state. Its attempts are not fenced (each writes its own artifact) and its ending, a failure's problem
+    included, is its RQ result only."""
+
+    def inputs_ready(self) -> bool:
+        return True
+
+    def start(self, backend: str | None) -> bool:
+        self.state = self.state.model_copy(update={"status": "running", "started_at": now(), "backend": backend})
+        return True
+
+    def progress(self, fraction: float) -> None:
+        self.state = self.state.model_copy(update={"progress": min(max(fraction, 0.0), 1.0)})
+
+    def put(self, name: str, data: bytes) -> None:
+        with self.store.lock(self.plan_id):
+            self.store.put(self.plan_id, name, data)
+            publish_artifacts(self.store, self.records, self.plan_id, changed=[name])
+
+    def succeed(self) -> None:
+        self.state = self.state.model_copy(update={"status": "succeeded", "progress": 1.0, "finished_at": now()})
+
+    def end(self, status: str, problem: Problem | None = None) -> None:
+        self.state = self.state.model_copy(update={"status": status, "finished_at": now(), "error": problem})
 
 
 def run_job(
-    plan_id: str, job_name: str, core: Callable[[JobContext], None], backend: str | None = None
+    worker: WorkerContext[object],
+    plan_id: str,
+    job_name: str,
+    core: Callable[[JobContext], None],
+    backend: str | None = None,
 ) -> dict[str, Any]:
     """Run `core` as a new attempt of job `job_name` of plan `plan_id`, keeping the plan record true whatever
-    happens."""
-    settings = get_settings()
-    records = PlanRecords(current_connection())
-    record = records.get(plan_id)
-    if record is None or record.finished:
-        return {"plan_id": plan_id, "job": job_name, "status": "skipped"}
-    job = next(j for j in record.spec.jobs if j.name == job_name)
-    rq_ids = {rq_job_id(plan_id, j): j.name for j in record.spec.jobs}
+    happens. A `job_name` outside the plan's chain runs as a job beside it (SideJobContext). Returns how it ended:
+    {"plan_id", "job", "status"}, and "problem" when it failed with one."""
     rq_job = get_current_job()
-    depends_on = [rq_ids[i] for i in (rq_job.dependency_ids if rq_job else []) if i in rq_ids]
-    ctx = JobContext(records, open_store(settings.store), record, job, depends_on)
+    if rq_job is None:
+        raise RuntimeError("run_job must run inside an RQ job")
+    skipped = {"plan_id": plan_id, "job": job_name, "status": "skipped"}
+    record = worker.records.get(plan_id)
+    if record is None:
+        return skipped
+    job = next((j for j in record.spec.jobs if j.name == job_name), None)
+    ctx: JobContext
+    if job is None:
+        side = JobRef.model_validate({"name": job_name, "queue": rq_job.origin, "func": rq_job.func_name})
+        ctx = SideJobContext(worker.records, worker.store, record, side)
+    elif record.finished:
+        return skipped
+    else:
+        rq_ids = {rq_job_id(plan_id, j): j.name for j in record.spec.jobs}
+        depends_on = [rq_ids[i] for i in rq_job.dependency_ids if i in rq_ids]
+        ctx = JobContext(worker.records, worker.store, record, job, depends_on)
     try:
         status = _attempt(ctx, core, backend)
     except Superseded as stale:
         log.warning("%s; it stops and writes nothing more", stale.detail)
         status = "superseded"
-    return {"plan_id": plan_id, "job": job_name, "status": status}
+    result: dict[str, Any] = {"plan_id": plan_id, "job": job_name, "status": status}
+    if status == "failed" and ctx.state.error is not None:
+        result["problem"] = ctx.state.error.model_dump(exclude_none=True)
+    return result
 
 
 def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str | None) -> str:
@@ -242,12 +281,16 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
         raise
 
 
-def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any) -> None:
-    """RQ failure callback, for failures the job could not record itself (its worker died)."""
-    plan_id, job_name = job.args
-    records = PlanRecords(connection)
+def on_job_failure(worker: WorkerContext[object], job: Job) -> None:
+    """After any failure of a job of a plan's chain, for those the job could not record itself (its worker died,
+    or it crashed): the worker's exception handler (shared.worker), called before RQ retries or fails the job."""
+    ids = plan_job(job)
+    if ids is None:
+        return
+    plan_id, job_name = ids
+    records = worker.records
     record = records.get(plan_id)
-    if record is None or record.finished or record.jobs[job_name].status == "succeeded":
+    if record is None or record.finished or job_name not in record.jobs or record.jobs[job_name].status == "succeeded":
         return
     state = record.jobs[job_name]
     if (job.retries_left or 0) > 0:
@@ -260,7 +303,7 @@ def on_job_failure(job: Job, connection: Redis, exc_type: Any, exc: Any, tb: Any
         instance=f"/v1/plans/{plan_id}",
         detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)",
     )
-    store = open_store(get_settings().store)
+    store = worker.store
     with store.lock(plan_id):
         try:  # the lost attempt may have died between writing a file and listing it
             publish_artifacts(store, records, plan_id)

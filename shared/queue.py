@@ -9,7 +9,7 @@ from redis.asyncio import Redis as AsyncRedis
 from redis.backoff import ExponentialBackoff
 from redis.exceptions import ConnectionError, TimeoutError
 from redis.retry import Retry as RedisRetry
-from rq import Callback, Queue, Retry
+from rq import Queue, Retry
 from rq.exceptions import NoSuchJobError
 from rq.job import Job, JobStatus
 from rq.serializers import JSONSerializer
@@ -116,6 +116,14 @@ def rq_job_id(plan_id: str, job: JobRef) -> str:
     return f"{plan_id}-{job.name}"
 
 
+def plan_job(job: Job) -> tuple[str, str] | None:
+    """(plan id, job name) of an RQ job of a plan's chain; None for any other job (executions, exports)."""
+    args = job.args
+    if len(args) == 2 and all(isinstance(a, str) for a in args) and job.id == f"{args[0]}-{args[1]}":
+        return args[0], args[1]
+    return None
+
+
 def enqueue_chain(redis: Redis, spec: PlanSpec, settings: Settings) -> None:
     """Enqueue every job of the plan at once, each depending on the jobs it names, else on the one before it."""
     previous: list[str] = []
@@ -132,7 +140,6 @@ def enqueue_chain(redis: Redis, spec: PlanSpec, settings: Settings) -> None:
             result_ttl=settings.result_ttl_s,
             failure_ttl=settings.failed_ttl_s,
             retry=Retry(max=settings.job_retries) if settings.job_retries else None,
-            on_failure=Callback("shared.jobs.on_job_failure"),
             description=f"{spec.id} {job.name}",
         )
         previous = [rq_job_id(spec.id, job)]

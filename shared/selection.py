@@ -6,6 +6,7 @@ the next planner stage continues from the stage it adopted.
 
 from typing import Any
 
+from shared.context import WorkerContext
 from shared.jobs import JobContext, run_job
 from shared.schemas.commands import RobotCommands
 from shared.schemas.common import Problem
@@ -15,9 +16,9 @@ from shared.scoring import choose, score_candidate
 from shared.stages import PROBLEM, SCORE, STAGE_JSON, adopt, candidate_folder, stage_folder, write_plan_video
 
 
-def select_stage(plan_id: str, job_name: str) -> dict[str, Any]:
+def select_stage(worker: WorkerContext[object], plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: choose the candidate of stage `job.stage` that continues plan `plan_id`."""
-    return run_job(plan_id, job_name, _select)
+    return run_job(worker, plan_id, job_name, _select)
 
 
 def _select(ctx: JobContext) -> None:

@@ -6,6 +6,7 @@ fails for too few reached waypoints, so that the report stays downloadable.
 """
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from pydantic import ValidationError
@@ -18,30 +19,35 @@ from services.executor.exports.plan_data import PlanData
 from services.executor.replay import render_replay
 from services.executor.robots import PROFILES
 from services.executor.visual_meshes import robot_meshes
-from shared.errors import InvalidInput, LVPError, StageFailed
-from shared.jobs import JobContext, current_connection, problem_for, publish_artifacts, run_job
-from shared.records import PlanRecords
+from shared.context import WorkerContext
+from shared.errors import InvalidInput, LVPError, NotFound, StageFailed
+from shared.jobs import JobContext, problem_for, run_job
 from shared.schemas.commands import ExecutionRequest, RobotCommands
 from shared.schemas.trajectory import HandTrajectory
-from shared.settings import get_settings
+from shared.settings import Settings
 from shared.stages import PROBLEM, candidate_folder
-from shared.store import LocalStore, open_store
+from shared.store import LocalStore
 from shared.video import encode_mp4
 
 BACKEND = "pinocchio"
 REPLAY_BACKEND = "pyrender"
 
 
-def setup() -> None:
+Executor = WorkerContext[None]
+"""The executor's worker context: its core, the robot models and meshes, is loaded in place (cached per process
+by services.executor.model and visual_meshes), so the context holds none."""
+
+
+def setup(settings: Settings) -> None:
     """Load every robot model, and the meshes the replay draws, once per worker process."""
     warm_up()
     for name in PROFILES:
         robot_meshes(name)
 
 
-def execute_plan(plan_id: str, job_name: str) -> dict[str, Any]:
+def execute_plan(worker: Executor, plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: the executor step of a plan's chain -> commands.json."""
-    return run_job(plan_id, job_name, _execute_plan, backend=BACKEND)
+    return run_job(worker, plan_id, job_name, _execute_plan, backend=BACKEND)
 
 
 def _execute_plan(ctx: JobContext) -> None:
@@ -55,10 +61,10 @@ def _execute_plan(ctx: JobContext) -> None:
     )
 
 
-def execute_candidate(plan_id: str, job_name: str) -> dict[str, Any]:
+def execute_candidate(worker: Executor, plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: commands for candidate `job.candidate` of stage `job.stage` (executor-<k>-<i>). Nothing to do when
     its extraction found no hand; too few reached waypoints keep their commands (the score reads them)."""
-    return run_job(plan_id, job_name, _execute_candidate, backend=BACKEND)
+    return run_job(worker, plan_id, job_name, _execute_candidate, backend=BACKEND)
 
 
 def _execute_candidate(ctx: JobContext) -> None:
@@ -82,9 +88,9 @@ def _execute_candidate(ctx: JobContext) -> None:
         ctx.put(f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())
 
 
-def replay_plan(plan_id: str, job_name: str) -> dict[str, Any]:
+def replay_plan(worker: Executor, plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: the step after the executor -> replay.mp4 (the robot over the plan) and replay_sbs.mp4."""
-    return run_job(plan_id, job_name, _replay_plan, backend=REPLAY_BACKEND)
+    return run_job(worker, plan_id, job_name, _replay_plan, backend=REPLAY_BACKEND)
 
 
 def _replay_plan(ctx: JobContext) -> None:
@@ -104,41 +110,46 @@ EXPORTS = {"mcap": "exports/plan.mcap", "lerobot": "exports/lerobot.tar"}
 """Where each export format is written; exports are derived from the artifacts and not listed in the manifest."""
 
 
-def export_plan(plan_id: str, export_format: str) -> dict[str, Any]:
-    """RQ job behind GET /v1/plans/{id}/export: write the export to the store; returns {"artifact": name}."""
-    store = open_store(get_settings().store)
-    record = PlanRecords(current_connection()).get(plan_id)
-    plan = PlanData.load(store, plan_id)
-    if export_format == "mcap":
-        data = mcap_bytes(plan)
-    else:
-        task = " then ".join(record.spec.instructions) if record is not None else ""
-        data = lerobot_tar(plan, task)
-    store.put(plan_id, EXPORTS[export_format], data)
-    return {"artifact": EXPORTS[export_format]}
-
-
-def execute_for_plan(plan_id: str, name: str, fields: dict[str, Any]) -> dict[str, Any]:
-    """RQ job behind POST /v1/plans/{id}/executions: re-plan execution from the plan's trajectory, store it as
-    the new artifact `name` (beside the terminal plan's others, which it never changes). Returns
+def export_plan(worker: Executor, plan_id: str, export_format: str) -> dict[str, Any]:
+    """RQ job behind GET /v1/plans/{id}/export, beside the plan's chain: write the export to the store. Returns
     {"artifact": name} or {"problem": ...}."""
-    store = open_store(get_settings().store)
-    records = PlanRecords(current_connection())
+    result = run_job(worker, plan_id, f"export-{export_format}", partial(_export, export_format=export_format))
+    problem = _side_problem(result, f"/v1/plans/{plan_id}/export")
+    return {"problem": problem} if problem else {"artifact": EXPORTS[export_format]}
 
-    def put(data: bytes) -> None:
-        with store.lock(plan_id):
-            store.put(plan_id, name, data)
-            publish_artifacts(store, records, plan_id, changed=[name])
 
-    try:
-        _run_and_store(store, plan_id, fields, put)
-    except LVPError as error:
-        problem = problem_for(error, f"/v1/plans/{plan_id}/executions").model_dump(exclude_none=True)
-        return {"problem": problem, "artifact": name if store.exists(plan_id, name) else None}
+def _export(ctx: JobContext, export_format: str) -> None:
+    plan = PlanData.load(ctx.store, ctx.plan_id)
+    data = mcap_bytes(plan) if export_format == "mcap" else lerobot_tar(plan, " then ".join(ctx.spec.instructions))
+    # Not ctx.put: an export is derived from the listed artifacts, and is not listed itself.
+    ctx.store.put(ctx.plan_id, EXPORTS[export_format], data)
+
+
+def execute_for_plan(worker: Executor, plan_id: str, name: str, fields: dict[str, Any]) -> dict[str, Any]:
+    """RQ job behind POST /v1/plans/{id}/executions: re-plan execution from the plan's trajectory, store it as
+    the new artifact `name` (beside the plan's others, which it never changes): a job beside the plan's chain
+    (shared.jobs.SideJobContext). Returns {"artifact": name} or {"problem": ..., "artifact": name or None}."""
+    result = run_job(worker, plan_id, name, partial(_execute_again, name=name, fields=fields), backend=BACKEND)
+    problem = _side_problem(result, f"/v1/plans/{plan_id}/executions")
+    if problem:
+        return {"problem": problem, "artifact": name if worker.store.exists(plan_id, name) else None}
     return {"artifact": name}
 
 
-def execute_document(request: dict[str, Any]) -> dict[str, Any]:
+def _side_problem(result: dict[str, Any], instance: str) -> dict[str, Any] | None:
+    """Why a job beside the chain did not succeed: its failure, or its plan was removed before it ran."""
+    if result["status"] == "succeeded":
+        return None
+    gone = problem_for(NotFound(f"plan {result['plan_id']} was removed"), instance).model_dump(exclude_none=True)
+    problem: dict[str, Any] = result.get("problem", gone)
+    return problem
+
+
+def _execute_again(ctx: JobContext, name: str, fields: dict[str, Any]) -> None:
+    _run_and_store(ctx.store, ctx.plan_id, fields, lambda data: ctx.put(name, data))
+
+
+def execute_document(worker: Executor, request: dict[str, Any]) -> dict[str, Any]:
     """RQ job behind POST /v1/executions: returns {"commands": ...} or {"problem": ..., "commands"?: ...}."""
     try:
         commands = execute(_request(request))

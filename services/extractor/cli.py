@@ -17,6 +17,7 @@ from shared.errors import InvalidInput, LVPError, StageFailed
 from shared.files import write_output
 from shared.schemas.common import Intrinsics
 from shared.schemas.trajectory import HandTrajectory
+from shared.settings import get_settings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         video = _read(args.video, "video")
         intrinsics = parse_intrinsics(args.intrinsics) if args.intrinsics else None
         depth = _read(args.depth, "depth map") if args.depth else None
-        extractor = Extractor()
+        extractor = Extractor(get_settings().hand_model)
         try:
             doc = extractor.extract(video, intrinsics, "request" if intrinsics else None, depth, args.hand)
         finally:

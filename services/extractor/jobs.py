@@ -9,43 +9,37 @@ A best-of-N stage's candidate is extracted by `extract_candidate` into its own f
 is found does not fail the plan: its `problem.json` says why, and it scores 0.
 """
 
+from functools import partial
 from typing import Any
 
 from services.extractor.pipeline import Extractor
+from shared.context import WorkerContext
 from shared.errors import StageFailed
 from shared.jobs import JobContext, problem_for, run_job
 from shared.schemas.plan import ExtractionQuality
+from shared.settings import Settings
 from shared.stages import PROBLEM, candidate_folder
 
 VIDEO, DEPTH, TRAJECTORY = "video.mp4", "depth.png", "trajectory.json"
 
-_extractor: Extractor | None = None
+
+def setup(settings: Settings) -> Extractor:
+    """The worker's core: MediaPipe's hand landmarker and the Inspire hand's Pinocchio model, loaded once per
+    worker process."""
+    return Extractor(settings.hand_model)
 
 
-def setup() -> None:
-    """Load MediaPipe's hand landmarker and the Inspire hand's Pinocchio model once per worker process."""
-    global _extractor
-    _extractor = Extractor()
-
-
-def extractor() -> Extractor:
-    if _extractor is None:
-        setup()
-    assert _extractor is not None
-    return _extractor
-
-
-def extract_plan(plan_id: str, job_name: str) -> dict[str, Any]:
+def extract_plan(worker: WorkerContext[Extractor], plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: extract the hand trajectory of plan `plan_id`."""
-    return run_job(plan_id, job_name, _extract, backend="mediapipe")
+    return run_job(worker, plan_id, job_name, partial(_extract, extractor=worker.core), backend="mediapipe")
 
 
-def _extract(ctx: JobContext) -> None:
+def _extract(ctx: JobContext, extractor: Extractor) -> None:
     spec, store = ctx.spec, ctx.store
     video = store.get(spec.id, VIDEO)
     depth = store.get(spec.id, DEPTH) if store.exists(spec.id, DEPTH) else None
     source = spec.intrinsics_source if spec.intrinsics is not None else None
-    doc = extractor().extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
+    doc = extractor.extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
     ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
     assert doc.quality is not None
     # The job's state carries the quality into the status document once the job succeeds.
@@ -59,12 +53,12 @@ def _extract(ctx: JobContext) -> None:
     ctx.progress(1.0)
 
 
-def extract_candidate(plan_id: str, job_name: str) -> dict[str, Any]:
+def extract_candidate(worker: WorkerContext[Extractor], plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: extract candidate `job.candidate` of stage `job.stage` (extractor-<k>-<i>)."""
-    return run_job(plan_id, job_name, _extract_candidate, backend="mediapipe")
+    return run_job(worker, plan_id, job_name, partial(_extract_candidate, extractor=worker.core), backend="mediapipe")
 
 
-def _extract_candidate(ctx: JobContext) -> None:
+def _extract_candidate(ctx: JobContext, extractor: Extractor) -> None:
     spec, store = ctx.spec, ctx.store
     assert ctx.job.stage is not None and ctx.job.candidate is not None
     folder = candidate_folder(ctx.job.stage, ctx.job.candidate)
@@ -72,7 +66,7 @@ def _extract_candidate(ctx: JobContext) -> None:
     depth = store.get(spec.id, DEPTH) if ctx.job.stage == 1 and store.exists(spec.id, DEPTH) else None
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     try:
-        doc = extractor().extract(
+        doc = extractor.extract(
             store.get(spec.id, f"{folder}/{VIDEO}"),
             spec.intrinsics,
             source,

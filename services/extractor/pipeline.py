@@ -37,7 +37,6 @@ from shared.errors import InvalidInput, StageFailed
 from shared.geometry import INDEX_TIP, THUMB_TIP, default_intrinsics
 from shared.schemas.common import HandSide, Intrinsics
 from shared.schemas.trajectory import HandTrajectory
-from shared.settings import get_settings
 from shared.video import decode_frames, probe
 
 ProgressCallback = Callable[[float], None]
@@ -69,15 +68,14 @@ class ExtractorConfig:
 class Extractor:
     """Holds the MediaPipe hand landmarker and the Inspire hand model; `extract` runs once per video."""
 
-    def __init__(self, hand_model: Path | None = None, config: ExtractorConfig = ExtractorConfig()) -> None:
-        model = hand_model or get_settings().hand_model
-        if not Path(model).is_file():
+    def __init__(self, hand_model: Path, config: ExtractorConfig = ExtractorConfig()) -> None:
+        if not hand_model.is_file():
             raise FileNotFoundError(
-                f"hand landmarker bundle {model} is missing: run `python -m "
+                f"hand landmarker bundle {hand_model} is missing: run `python -m "
                 "services.extractor.hand_model` (make setup) once"
             )
         self.config = config
-        self.detector = HandKeypointDetector(Path(model))
+        self.detector = HandKeypointDetector(hand_model)
         self.detector.warm_up()
         self.retargeter = InspireRetargeter(config.retarget)
 

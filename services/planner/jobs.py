@@ -6,6 +6,7 @@ Stage k > 1 continues from stage k - 1's lossless `history.safetensors` and its 
 """
 
 import time
+from functools import partial
 from typing import Any
 
 import cv2
@@ -23,37 +24,29 @@ from services.planner.backends.base import (
 )
 from services.planner.history import history_bytes, load_history
 from services.planner.seeds import stage_seed
+from shared.context import WorkerContext
 from shared.errors import StageFailed
 from shared.geometry import default_intrinsics
 from shared.jobs import JobContext, run_job
 from shared.schemas.common import Intrinsics
 from shared.schemas.stage import StageInfo
-from shared.settings import get_settings
+from shared.settings import Settings
 from shared.stages import HISTORY, STAGE_JSON, VIDEO, candidate_folder, stage_folder, write_plan_video
 from shared.video import encode_mp4
 
-_backend: PlannerBackend | None = None
+
+def setup(settings: Settings) -> PlannerBackend:
+    """The worker's core: the configured backend, loaded once per worker process."""
+    return load_backend(settings)
 
 
-def setup() -> None:
-    """Load the configured backend once per worker process."""
-    global _backend
-    _backend = load_backend(get_settings())
-
-
-def backend() -> PlannerBackend:
-    if _backend is None:
-        setup()
-    assert _backend is not None
-    return _backend
-
-
-def run_stage(plan_id: str, job_name: str) -> dict[str, Any]:
+def run_stage(worker: WorkerContext[PlannerBackend], plan_id: str, job_name: str) -> dict[str, Any]:
     """RQ job: planner stage `job_name` (planner-<k>) of plan `plan_id`."""
-    return run_job(plan_id, job_name, _generate_stage, backend=backend().name)
+    backend = worker.core
+    return run_job(worker, plan_id, job_name, partial(_generate_stage, backend=backend), backend=backend.name)
 
 
-def _generate_stage(ctx: JobContext) -> None:
+def _generate_stage(ctx: JobContext, backend: PlannerBackend) -> None:
     spec, store, k = ctx.spec, ctx.store, ctx.job.stage
     assert k is not None
     options = spec.options
@@ -68,7 +61,7 @@ def _generate_stage(ctx: JobContext) -> None:
         previous_state = previous.backend_state
     seeds = [stage_seed(options.seed or 0, k, i) for i in range(1, options.samples + 1)]
     started = time.monotonic()
-    outputs = backend().generate_candidates(
+    outputs = backend.generate_candidates(
         StageInput(
             stage=k,
             num_stages=len(spec.instructions),
@@ -90,22 +83,22 @@ def _generate_stage(ctx: JobContext) -> None:
     best_of_n = options.samples > 1
     for index, (seed, out) in enumerate(zip(seeds, outputs), start=1):
         folder = candidate_folder(k, index) if best_of_n else stage_folder(k)
-        _write_output(ctx, folder, out, seed, duration, index if best_of_n else None)
+        _write_output(ctx, backend.name, folder, out, seed, duration, index if best_of_n else None)
     ctx.progress(0.95)
     if not best_of_n:
         write_plan_video(store, spec.id, options.history_frames, k, FPS, ctx.put)
 
 
 def _write_output(
-    ctx: JobContext, folder: str, out: StageOutput, seed: int, duration_s: float, candidate: int | None
+    ctx: JobContext, backend: str, folder: str, out: StageOutput, seed: int, duration_s: float, candidate: int | None
 ) -> None:
     """One stage output's video, lossless history, backend artifacts and stage.json under `folder`."""
     spec, k, options = ctx.spec, ctx.job.stage, ctx.spec.options
     assert k is not None
     if out.frames.shape != (FRAMES_PER_STAGE, HEIGHT, WIDTH, 3):
-        raise StageFailed(f"backend {backend().name} returned frames of shape {out.frames.shape}")
+        raise StageFailed(f"backend {backend} returned frames of shape {out.frames.shape}")
     if out.tail is None or len(out.tail) != options.history_frames:
-        raise StageFailed(f"backend {backend().name} kept no history of {options.history_frames} frames")
+        raise StageFailed(f"backend {backend} kept no history of {options.history_frames} frames")
     for name, data in out.artifacts.items():
         ctx.put(f"{folder}/{name}", data)
     ctx.put(f"{folder}/{VIDEO}", encode_mp4(out.frames, FPS))
@@ -115,7 +108,7 @@ def _write_output(
         plan_id=spec.id,
         stage=k,
         instruction=spec.instructions[k - 1],
-        backend=backend().name,
+        backend=backend,
         seed=seed,
         steps=options.steps,
         text_guidance=options.text_guidance,

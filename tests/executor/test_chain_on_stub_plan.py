@@ -14,6 +14,7 @@ from services.executor.robots import PROFILES
 from services.extractor.pipeline import Extractor
 from shared.schemas.commands import ExecutionRequest
 from shared.schemas.trajectory import HandTrajectory
+from shared.settings import get_settings
 from tests.executor.command_checks import check_follows_aligned_path, check_limits
 from tests.extractor.stub_stages import make_stages
 
@@ -29,7 +30,7 @@ Trajectories = Callable[[int, int], HandTrajectory]
 @pytest.fixture(scope="module")
 def trajectories() -> Iterator[Trajectories]:
     """The extracted trajectory of a (seed, stage), rendered and extracted once for the module."""
-    extractor = Extractor()
+    extractor = Extractor(get_settings().hand_model)
 
     @cache
     def extracted(seed: int, stage: int) -> HandTrajectory:

@@ -9,6 +9,7 @@ import pytest
 
 from services.extractor.pipeline import Extractor, Observation
 from shared.errors import StageFailed
+from shared.settings import get_settings
 from shared.video import decode_frames
 from tests.extractor.stub_stages import StubStage, make_stages
 from tests.mesh_hand.stages import make_mesh_stages
@@ -34,7 +35,7 @@ class TrackedStage:
 
 @pytest.fixture(scope="session")
 def extractor() -> Iterator[Extractor]:
-    extractor = Extractor()
+    extractor = Extractor(get_settings().hand_model)
     yield extractor
     extractor.close()
 

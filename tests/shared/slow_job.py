@@ -2,6 +2,7 @@
 
 import time
 
+from shared.context import WorkerContext
 from shared.jobs import JobContext, run_job
 
 
@@ -11,5 +12,5 @@ def _sleep(ctx: JobContext) -> None:
         ctx.progress(0.01)
 
 
-def run(plan_id: str, job_name: str) -> dict:
-    return run_job(plan_id, job_name, _sleep)
+def run(worker: WorkerContext[object], plan_id: str, job_name: str) -> dict:
+    return run_job(worker, plan_id, job_name, _sleep)

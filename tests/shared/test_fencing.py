@@ -13,9 +13,9 @@ from shared.queue import enqueue_chain, queue, rq_job_id
 from shared.records import PlanRecords, now
 from shared.schemas.manifest import Manifest
 from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
-from shared.settings import Settings, get_settings
+from shared.settings import Settings
 from shared.store import LocalStore, open_store
-from shared.worker import HeartbeatWorker
+from shared.worker import HeartbeatWorker, worker_context
 
 VIDEO = "stages/1/video.mp4"
 
@@ -84,14 +84,9 @@ def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
     assert records.attempt(plan_id, "planner-1") == 1
 
 
-def test_a_job_delivered_twice_runs_once(
-    redis: Redis, settings: Settings, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest
-) -> None:
+def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings) -> None:
     """Two reapers retrying the same abandoned job enqueue it twice; the second delivery must not run it again
     (the extractor of issue 14 ran a third time beside the executor and rewrote trajectory.json)."""
-    monkeypatch.setenv("LVP_STORE", settings.store)  # where the job, run in this process, writes
-    get_settings.cache_clear()
-    request.addfinalizer(get_settings.cache_clear)
     spec = PlanSpec(
         id=new_id("pl"),
         owner="o",
@@ -107,7 +102,8 @@ def test_a_job_delivered_twice_runs_once(
     records.create(spec, artifacts=[])
     enqueue_chain(redis, spec, settings)
     extractor = queue("extractor", redis)
-    HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer).work(burst=True)
+    context = worker_context(settings, lambda _: None)
+    HeartbeatWorker([extractor], context).work(burst=True)
     before = records.get(spec.id)
     assert before is not None and before.jobs["extractor"].status == "succeeded"
     written = (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json"))
@@ -115,7 +111,7 @@ def test_a_job_delivered_twice_runs_once(
     extractor.enqueue_job(
         Job.fetch(rq_job_id(spec.id, spec.jobs[0]), connection=redis, serializer=extractor.serializer)
     )
-    HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer).work(burst=True)
+    HeartbeatWorker([extractor], context).work(burst=True)
     after = records.get(spec.id)
     assert after is not None and after.jobs["extractor"] == before.jobs["extractor"]
     assert (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json")) == written

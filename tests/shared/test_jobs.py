@@ -9,14 +9,11 @@ from shared.queue import enqueue_chain, queue
 from shared.records import PlanRecords, now
 from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
 from shared.settings import Settings
-from shared.worker import HeartbeatWorker
+from shared.worker import HeartbeatWorker, worker_context
 
 
-def test_stage_over_its_time_limit_fails_the_plan(
-    redis: Redis, settings: Settings, monkeypatch, tmp_path: Path
-) -> None:
+def test_stage_over_its_time_limit_fails_the_plan(redis: Redis, settings: Settings, tmp_path: Path) -> None:
     settings = settings.model_copy(update={"stage_timeout_s": 1, "job_retries": 0})
-    monkeypatch.setenv("LVP_STORE", settings.store)
     spec = PlanSpec(
         id=new_id("pl"),
         owner="o",
@@ -29,7 +26,7 @@ def test_stage_over_its_time_limit_fails_the_plan(
     records.create(spec, artifacts=[])
     enqueue_chain(redis, spec, settings)
     planner = queue("planner", redis)
-    HeartbeatWorker([planner], connection=redis, serializer=planner.serializer).work(burst=True)
+    HeartbeatWorker([planner], worker_context(settings, lambda _: None)).work(burst=True)
     record = records.get(spec.id)
     assert record is not None and record.status == "failed"
     assert record.error is not None and record.error.detail == "planner-1 exceeded its time limit of 1 s"

@@ -8,14 +8,15 @@ from rq import Retry
 from rq.registry import StartedJobRegistry
 
 from shared.queue import queue
-from shared.worker import HeartbeatWorker, reap
+from shared.settings import Settings
+from shared.worker import HeartbeatWorker, reap, worker_context
 
 
-def abandoned_job(redis: Redis) -> str:
+def abandoned_job(redis: Redis, settings: Settings) -> str:
     """A job started by a worker that then died: its registry entry has expired."""
     extractor = queue("extractor", redis)
     job = extractor.enqueue("os.getpid", retry=Retry(max=2))
-    dead = HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer)
+    dead = HeartbeatWorker([extractor], worker_context(settings, lambda _: None))
     dead.register_birth()
     extractor.dequeue_any([extractor], None, connection=redis)
     dead.prepare_execution(job)
@@ -30,12 +31,12 @@ def reap_together(worker: HeartbeatWorker, start: threading.Barrier) -> None:
     reap(worker)
 
 
-def test_an_abandoned_job_is_retried_once_by_concurrent_reapers(redis: Redis) -> None:
+def test_an_abandoned_job_is_retried_once_by_concurrent_reapers(redis: Redis, settings: Settings) -> None:
     for _ in range(5):  # without the lock, all five rounds came out right about once in 3000 tries
         redis.flushdb()
-        job_id = abandoned_job(redis)
+        job_id = abandoned_job(redis, settings)
         extractor = queue("extractor", redis)
-        workers = [HeartbeatWorker([extractor], connection=redis, serializer=extractor.serializer) for _ in "ab"]
+        workers = [HeartbeatWorker([extractor], worker_context(settings, lambda _: None)) for _ in "ab"]
         start = threading.Barrier(len(workers))
 
         threads = [threading.Thread(target=reap_together, args=(w, start)) for w in workers]

@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse
 from services.gateway.deps import AnswersDep, PlanDep, StoreDep
 from services.gateway.executor_answers import ask_executor
 from services.gateway.routes.resources import problems
-from shared.errors import NotFound
+from shared.errors import NotFound, Relayed
 
 router = APIRouter(tags=["exports"])
 
@@ -46,6 +46,8 @@ async def export_plan(
     answer = await run_in_threadpool(
         ask_executor, answers, "services.executor.jobs.export_plan", plan.spec.id, export_format
     )
+    if "problem" in answer:
+        raise Relayed(answer["problem"])
     return FileResponse(
         store.path(plan.spec.id, answer["artifact"]),
         media_type=MEDIA_TYPES[export_format],

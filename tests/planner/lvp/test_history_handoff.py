@@ -5,7 +5,6 @@ Stage 2's history input must be bit-equal to stage 1's float output frames (not 
 the job read it from `stages/1/history.safetensors` and as the backend returned it; every stage has its own seed."""
 
 import io
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,6 @@ import pytest
 from PIL import Image
 from redis import Redis
 
-from services.planner import jobs
 from services.planner.backends.base import HEIGHT, WIDTH, PlannerBackend, ProgressCallback, StageInput, StageOutput
 from services.planner.backends.lvp.backend import LvpBackend
 from services.planner.history import load_history
@@ -23,10 +21,10 @@ from shared.queue import enqueue_chain, plan_chain, queue
 from shared.records import PlanRecords, now
 from shared.schemas.plan import PlanOptions, PlanSpec
 from shared.schemas.stage import StageInfo
-from shared.settings import Settings, get_settings
+from shared.settings import Settings
 from shared.store import open_store
 from shared.video import decode_frames
-from shared.worker import HeartbeatWorker
+from shared.worker import HeartbeatWorker, worker_context
 from tests.planner.lvp.test_lvp_queue_e2e import TRANSFORMER_832X480, VAE_832X480
 from tests.planner.lvp.tiny import build_models, save_original_layout, write_configs
 
@@ -54,27 +52,13 @@ class Recorder(PlannerBackend):
 
 
 @pytest.fixture
-def job_settings(settings: Settings, monkeypatch: pytest.MonkeyPatch) -> Iterator[Settings]:
-    """The test's store as the settings the in-process jobs read (get_settings is cached per process)."""
-    monkeypatch.setenv("LVP_STORE", settings.store)
-    get_settings.cache_clear()
-    yield settings
-    get_settings.cache_clear()
-
-
-@pytest.fixture
-def recorder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Recorder:
+def recorder(tmp_path: Path) -> Recorder:
     model_dir = save_original_layout(build_models(0, TRANSFORMER_832X480, VAE_832X480), tmp_path / "model")
     config_dir = write_configs(tmp_path / "config", TRANSFORMER_832X480, VAE_832X480)
-    backend = Recorder(LvpBackend.load(model_dir, config_dir=config_dir, device="cpu", dtype="float32"))
-    monkeypatch.setattr(jobs, "_backend", backend)
-    return backend
+    return Recorder(LvpBackend.load(model_dir, config_dir=config_dir, device="cpu", dtype="float32"))
 
 
-def test_stage_two_continues_from_stage_ones_float_frames(
-    redis: Redis, job_settings: Settings, recorder: Recorder
-) -> None:
-    settings = job_settings
+def test_stage_two_continues_from_stage_ones_float_frames(redis: Redis, settings: Settings, recorder: Recorder) -> None:
     options = PlanOptions(robot="none", seed=3, steps=1, history_frames=HISTORY)
     spec = PlanSpec(
         id=new_id("pl"),
@@ -92,7 +76,7 @@ def test_stage_two_continues_from_stage_ones_float_frames(
     PlanRecords(redis).create(spec, artifacts=["input.png"])
     enqueue_chain(redis, spec, settings)
     planner = queue("planner", redis)
-    HeartbeatWorker([planner], connection=redis, serializer=planner.serializer).work(burst=True)
+    HeartbeatWorker([planner], worker_context(settings, lambda _: recorder)).work(burst=True)
 
     assert [call[0].stage for call in recorder.calls] == [1, 2]
     (first_in, (first_out,)), (second_in, _) = recorder.calls

@@ -30,7 +30,7 @@ from services.planner.backends.lvp.sampler import (
 )
 from services.planner.backends.lvp.text import TextEncoder
 from shared.errors import InvalidInput
-from shared.settings import Settings, get_settings
+from shared.settings import Settings
 
 HISTORY_FRAMES = (1, 5, 9, 13, 17, 21)
 """Pixel frames a stage may continue from: (n - 1) % 4 == 0 (the VAE's 4x temporal stride), at most 21."""
@@ -130,9 +130,8 @@ class LvpBackend(PlannerBackend):
         )
 
     @classmethod
-    def from_settings(cls, settings: Settings | None = None) -> "LvpBackend":
+    def from_settings(cls, settings: Settings) -> "LvpBackend":
         """The backend as `LVP_MODEL_DIR` and the `LVP_PLANNER_*` settings describe it."""
-        settings = settings or get_settings()
         return cls.load(
             settings.model_dir,
             config_dir=settings.model_config_dir or CONFIG_DIR,
