@@ -12,7 +12,7 @@ from redis import Redis
 
 from shared.records import PlanRecords
 from shared.settings import Settings
-from shared.store import LocalStore
+from shared.store import Store
 
 Core = TypeVar("Core", covariant=True)
 
@@ -22,5 +22,5 @@ class WorkerContext(Generic[Core]):
     settings: Settings
     redis: Redis
     records: PlanRecords
-    store: LocalStore
+    store: Store
     core: Core

@@ -35,7 +35,7 @@ from shared.queue import plan_job, rq_job_id
 from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
 from shared.schemas.plan import JobRef, JobState, Phase
-from shared.store import MANIFEST, LocalStore
+from shared.store import MANIFEST, Store
 
 log = logging.getLogger("lvp.jobs")
 
@@ -51,7 +51,7 @@ def problem_for(error: LVPError, instance: str) -> Problem:
 
 
 def publish_artifacts(
-    store: LocalStore,
+    store: Store,
     records: PlanRecords,
     plan_id: str,
     changed: Collection[str] | None = None,
@@ -67,7 +67,7 @@ class JobContext:
     """Handle on one attempt of one job of one plan."""
 
     def __init__(
-        self, records: PlanRecords, store: LocalStore, record: PlanRecord, job: JobRef, depends_on: Collection[str] = ()
+        self, records: PlanRecords, store: Store, record: PlanRecord, job: JobRef, depends_on: Collection[str] = ()
     ) -> None:
         self.records = records
         self.store = store

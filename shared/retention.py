@@ -8,10 +8,10 @@ from datetime import UTC, datetime, timedelta
 
 from shared.ids import created_at
 from shared.records import PlanRecords
-from shared.store import LocalStore
+from shared.store import Store
 
 
-def sweep(store: LocalStore, records: PlanRecords, days: float, now: datetime | None = None) -> list[str]:
+def sweep(store: Store, records: PlanRecords, days: float, now: datetime | None = None) -> list[str]:
     """Delete every plan created more than `days` ago; returns their ids."""
     cutoff = (now or datetime.now(UTC)) - timedelta(days=days)
     expired = [plan_id for plan_id in store.plan_ids() if created_at(plan_id) < cutoff]

@@ -17,7 +17,34 @@ class Settings(BaseSettings):
         "beside the store) and sets it.",
     )
     store: str = Field(
-        "./data/artifacts", description="Artifact store folder (an S3-compatible store is planned, not built yet)."
+        "./data/artifacts",
+        description="Artifact store: a folder, or `s3://<bucket>/<prefix>` for an S3-compatible store that workers "
+        "on several hosts share (credentials from the usual AWS variables: `AWS_ACCESS_KEY_ID`, ...).",
+    )
+    s3_endpoint_url: str | None = Field(
+        None, description="S3 endpoint of an `s3://` store (radosgw, MinIO, ...); unset: AWS's for the region."
+    )
+    s3_region: str = Field("us-east-1", description="Region of the `s3://` store's bucket.")
+    s3_presign: bool = Field(
+        False,
+        description="Answer artifact downloads of an `s3://` store with a 307 redirect to a presigned URL on the "
+        "S3 endpoint (which clients must reach) instead of streaming them through the gateway.",
+    )
+    s3_presign_ttl_s: int = Field(900, ge=1, description="How long a presigned download URL stays valid, seconds.")
+    s3_part_size_mb: int = Field(
+        16, ge=5, description="Artifacts this large or larger upload to S3 in parts of this size (multipart), MiB."
+    )
+    s3_max_attempts: int = Field(
+        8,
+        ge=1,
+        description="Tries of an S3 request that was throttled (503 SlowDown), failed on the server (5xx) or lost "
+        "its connection, with exponential backoff and jitter.",
+    )
+    s3_lock_ttl_s: int = Field(
+        30,
+        ge=1,
+        description="With an `s3://` store a plan's lock is a Redis lock; should its holder die, it frees itself "
+        "after this many seconds (a living holder keeps extending it).",
     )
     planner_backend: Literal["stub", "lvp"] = Field("stub", description="Video planner backend.")
     model_dir: Path | None = Field(None, description="Folder with the LVP checkpoint and Wan 2.1 files (backend lvp).")

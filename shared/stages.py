@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from shared.store import LocalStore
+from shared.store import Store
 from shared.video import decode_frames, encode_mp4
 
 VIDEO, STAGE_JSON, HISTORY = "video.mp4", "stage.json", "history.safetensors"
@@ -32,7 +32,7 @@ Put = Callable[[str, bytes], None]
 """Writes one artifact of the plan: a job's fenced `JobContext.put`."""
 
 
-def adopt(store: LocalStore, plan_id: str, stage: int, candidate: int, put: Put) -> None:
+def adopt(store: Store, plan_id: str, stage: int, candidate: int, put: Put) -> None:
     """Copy candidate `candidate`'s files of stage `stage` to the stage's folder."""
     for name in ADOPTED:
         source = f"{candidate_folder(stage, candidate)}/{name}"
@@ -40,9 +40,7 @@ def adopt(store: LocalStore, plan_id: str, stage: int, candidate: int, put: Put)
             put(f"{stage_folder(stage)}/{name}", store.get(plan_id, source))
 
 
-def write_plan_video(
-    store: LocalStore, plan_id: str, history_frames: int, last_stage: int, fps: float, put: Put
-) -> None:
+def write_plan_video(store: Store, plan_id: str, history_frames: int, last_stage: int, fps: float, put: Put) -> None:
     """`video.mp4`: stages 1..last_stage joined, each later stage without the `history_frames` it repeats (the
     reference appends all 49 frames of every stage, so its history frames appear twice)."""
     parts = [decode_frames(store.get(plan_id, f"{stage_folder(k)}/{VIDEO}")) for k in range(1, last_stage + 1)]

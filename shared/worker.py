@@ -156,7 +156,7 @@ def worker_context(settings: Settings, setup: Callable[[Settings], Core]) -> Wor
         settings=settings,
         redis=redis,
         records=PlanRecords(redis),
-        store=open_store(settings.store),
+        store=open_store(settings, redis),
         core=setup(settings),
     )
 

@@ -26,7 +26,7 @@ from shared.schemas.commands import ExecutionRequest, RobotCommands
 from shared.schemas.trajectory import HandTrajectory
 from shared.settings import Settings
 from shared.stages import PROBLEM, candidate_folder
-from shared.store import LocalStore
+from shared.store import Store
 from shared.video import encode_mp4
 
 BACKEND = "pinocchio"
@@ -173,7 +173,7 @@ def _request(fields: dict[str, Any]) -> ExecutionRequest:
 
 
 def _run_and_store(
-    store: LocalStore, plan_id: str, fields: dict[str, Any], put: Callable[[bytes], None], folder: str = ""
+    store: Store, plan_id: str, fields: dict[str, Any], put: Callable[[bytes], None], folder: str = ""
 ) -> RobotCommands:
     """Execute the trajectory in `folder` (the plan's root by default); `put` stores the commands document, also
     that of a failed execution."""

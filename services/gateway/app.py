@@ -48,6 +48,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.aredis = connect_gateway_async(settings)
         app.state.answers = connect_gateway(settings, command_timeout_s=ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
+        app.state.store = open_store(settings, app.state.redis)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
         tasks = [
             asyncio.create_task(_sweep_forever(app, settings)),
@@ -64,7 +65,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="Large Video Planner", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
     app.state.api_keys = settings.keys()
-    app.state.store = open_store(settings.store)
     problems.install(app)
     app.add_middleware(BodyLimit, limits=BODY_LIMITS)
     app.add_middleware(HeadAsGet)

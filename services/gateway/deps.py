@@ -15,7 +15,7 @@ from redis import Redis
 from shared.errors import NotFound, Unauthorized
 from shared.records import PlanRecord, PlanRecords
 from shared.settings import Settings
-from shared.store import LocalStore, check_plan_id
+from shared.store import Store, check_plan_id
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ async def get_records(request: Request) -> PlanRecords:
     return request.app.state.records
 
 
-async def get_store(request: Request) -> LocalStore:
+async def get_store(request: Request) -> Store:
     return request.app.state.store
 
 
@@ -49,7 +49,7 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 RedisDep = Annotated[Redis, Depends(get_redis)]
 AnswersDep = Annotated[Redis, Depends(get_answers)]
 RecordsDep = Annotated[PlanRecords, Depends(get_records)]
-StoreDep = Annotated[LocalStore, Depends(get_store)]
+StoreDep = Annotated[Store, Depends(get_store)]
 
 
 def owner_of(key: str) -> str:

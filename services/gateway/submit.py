@@ -14,13 +14,13 @@ from shared.queue import cancel_chain, enqueue_chain
 from shared.records import PlanRecord, PlanRecords
 from shared.schemas.plan import Plan, PlanSpec
 from shared.settings import Settings
-from shared.store import LocalStore
+from shared.store import Store
 
 POLL_AFTER_S = "2"
 
 
 def _store_and_enqueue(
-    spec: PlanSpec, inputs: dict[str, bytes], settings: Settings, records: PlanRecords, store: LocalStore, redis: Redis
+    spec: PlanSpec, inputs: dict[str, bytes], settings: Settings, records: PlanRecords, store: Store, redis: Redis
 ) -> PlanRecord:
     """Store the inputs, the record and the job chain; on any failure undo all three."""
     if shortage := store.shortage(store.free_bytes(), settings.store_min_free_mb):
@@ -50,7 +50,7 @@ async def accept(
     inputs: dict[str, bytes],
     settings: Settings,
     records: PlanRecords,
-    store: LocalStore,
+    store: Store,
     redis: Redis,
     owner: str,
 ) -> Plan:

@@ -14,20 +14,20 @@ from shared.records import PlanRecords, now
 from shared.schemas.manifest import Manifest
 from shared.schemas.plan import JobRef, PlanOptions, PlanSpec
 from shared.settings import Settings
-from shared.store import LocalStore, open_store
+from shared.store import Store, open_store
 from shared.worker import HeartbeatWorker, worker_context
 
 VIDEO = "stages/1/video.mp4"
 
 
-def attempt(records: PlanRecords, store: LocalStore, plan_id: str) -> JobContext:
+def attempt(records: PlanRecords, store: Store, plan_id: str) -> JobContext:
     record = records.get(plan_id)
     assert record is not None
     return JobContext(records, store, record, record.spec.jobs[0])
 
 
 @pytest.fixture
-def plan(redis: Redis, settings: Settings) -> tuple[PlanRecords, LocalStore, str]:
+def plan(redis: Redis, settings: Settings) -> tuple[PlanRecords, Store, str]:
     spec = PlanSpec(
         id=new_id("pl"),
         owner="o",
@@ -36,13 +36,13 @@ def plan(redis: Redis, settings: Settings) -> tuple[PlanRecords, LocalStore, str
         options=PlanOptions(),
         jobs=[JobRef(name="planner-1", queue="planner", func="unused", stage=1)],
     )
-    records, store = PlanRecords(redis), open_store(settings.store)
+    records, store = PlanRecords(redis), open_store(settings, redis)
     store.put(spec.id, "input.png", b"png")
     records.create(spec, artifacts=["input.png"])
     return records, store, spec.id
 
 
-def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[PlanRecords, LocalStore, str]) -> None:
+def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[PlanRecords, Store, str]) -> None:
     records, store, plan_id = plan
     first = attempt(records, store, plan_id)
     assert first.start("stub")
@@ -71,7 +71,7 @@ def test_an_older_attempt_writes_nothing_once_a_newer_one_started(plan: tuple[Pl
 
 
 def test_a_succeeded_job_never_runs_again_and_an_ended_plan_takes_no_writes(
-    plan: tuple[PlanRecords, LocalStore, str],
+    plan: tuple[PlanRecords, Store, str],
 ) -> None:
     records, store, plan_id = plan
     only = attempt(records, store, plan_id)
@@ -98,7 +98,7 @@ def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings) -> No
             JobRef(name="executor", queue="executor", func="tests.shared.put_job.run"),
         ],
     )
-    records, store = PlanRecords(redis), open_store(settings.store)
+    records, store = PlanRecords(redis), open_store(settings, redis)
     records.create(spec, artifacts=[])
     enqueue_chain(redis, spec, settings)
     extractor = queue("extractor", redis)
@@ -106,7 +106,7 @@ def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings) -> No
     HeartbeatWorker([extractor], context).work(burst=True)
     before = records.get(spec.id)
     assert before is not None and before.jobs["extractor"].status == "succeeded"
-    written = (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json"))
+    written = (store.stat(spec.id, "out.txt").modified, store.get(spec.id, "manifest.json"))
 
     extractor.enqueue_job(
         Job.fetch(rq_job_id(spec.id, spec.jobs[0]), connection=redis, serializer=extractor.serializer)
@@ -114,4 +114,4 @@ def test_a_job_delivered_twice_runs_once(redis: Redis, settings: Settings) -> No
     HeartbeatWorker([extractor], context).work(burst=True)
     after = records.get(spec.id)
     assert after is not None and after.jobs["extractor"] == before.jobs["extractor"]
-    assert (store.path(spec.id, "out.txt").stat().st_mtime_ns, store.get(spec.id, "manifest.json")) == written
+    assert (store.stat(spec.id, "out.txt").modified, store.get(spec.id, "manifest.json")) == written

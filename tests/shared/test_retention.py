@@ -10,10 +10,10 @@ from shared.queue import plan_chain
 from shared.records import PlanRecords, plan_key
 from shared.retention import sweep
 from shared.schemas.plan import PlanOptions, PlanSpec
-from shared.store import LocalStore
+from shared.store import LocalStore, Store
 
 
-def make_plan(records: PlanRecords, store: LocalStore, plan_id: str) -> None:
+def make_plan(records: PlanRecords, store: Store, plan_id: str) -> None:
     spec = PlanSpec(
         id=plan_id,
         owner="o",

@@ -10,7 +10,7 @@ from services.executor.execute import end_effector_array
 from shared.ids import created_at
 from shared.schemas.commands import RobotCommands
 from shared.schemas.trajectory import HandTrajectory
-from shared.store import LocalStore
+from shared.store import Store
 from shared.video import decode_frames
 
 
@@ -25,7 +25,7 @@ class PlanData:
     start_ns: int  # the plan's creation time, ns since the Unix epoch: time 0 of every stamp
 
     @classmethod
-    def load(cls, store: LocalStore, plan_id: str, commands_name: str = "commands.json") -> "PlanData":
+    def load(cls, store: Store, plan_id: str, commands_name: str = "commands.json") -> "PlanData":
         commands = RobotCommands.model_validate_json(store.get(plan_id, commands_name))
         trajectory = HandTrajectory.model_validate_json(store.get(plan_id, "trajectory.json"))
         video = store.get(plan_id, "video.mp4")

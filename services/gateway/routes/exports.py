@@ -6,10 +6,11 @@ the gateway serves the file it wrote.
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
+from services.gateway.artifact_response import artifact_response
 from services.gateway.deps import AnswersDep, PlanDep, StoreDep
 from services.gateway.executor_answers import ask_executor
 from services.gateway.routes.resources import problems
@@ -38,7 +39,7 @@ async def export_plan(
             ),
         ),
     ],
-) -> FileResponse:
+) -> Response:
     """The plan's robot commands, wrist path, video and calibration in a format robotics tools read. 404 until
     the plan's commands exist."""
     if "commands.json" not in plan.artifacts:
@@ -48,8 +49,11 @@ async def export_plan(
     )
     if "problem" in answer:
         raise Relayed(answer["problem"])
-    return FileResponse(
-        store.path(plan.spec.id, answer["artifact"]),
-        media_type=MEDIA_TYPES[export_format],
-        filename=f"{plan.spec.id}.{SUFFIXES[export_format]}",
+    return await run_in_threadpool(
+        artifact_response,
+        store,
+        plan.spec.id,
+        answer["artifact"],
+        MEDIA_TYPES[export_format],
+        f"{plan.spec.id}.{SUFFIXES[export_format]}",
     )

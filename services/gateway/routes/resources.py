@@ -6,7 +6,7 @@ from fastapi import APIRouter, Path, Request, Response
 from fastapi.responses import FileResponse, StreamingResponse
 
 from services.gateway import events
-from services.gateway.artifact_response import ArtifactResponse
+from services.gateway.artifact_response import artifact_response
 from services.gateway.deps import RecordsDep, RedisDep, StoreDep, load_record
 from services.gateway.views import plan_view
 from shared.errors import Conflict, NotFound
@@ -14,13 +14,17 @@ from shared.queue import cancel_chain
 from shared.records import PlanRecord
 from shared.schemas.common import Problem
 from shared.schemas.plan import TERMINAL, Plan
-from shared.store import LocalStore, check_name, content_type
+from shared.store import Store, check_name, content_type
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}} for code in (401, 404, 422)
 }
 POLL_AFTER_S = "2"
-ARTIFACT_RESPONSES = {**ERRORS, 200: {"content": {"application/octet-stream": {}}}}
+ARTIFACT_RESPONSES = {
+    **ERRORS,
+    200: {"content": {"application/octet-stream": {}}},
+    307: {"description": "With an S3 store and `LVP_S3_PRESIGN=true`: to a presigned URL of the artifact"},
+}
 EVENT_RESPONSES = {
     **ERRORS,
     200: {
@@ -34,11 +38,11 @@ def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
     return {**ERRORS, **{code: ERRORS[422] for code in codes}}
 
 
-def _artifact(record: PlanRecord, store: LocalStore, name: str) -> ArtifactResponse:
+def _artifact(record: PlanRecord, store: Store, name: str) -> Response:
     check_name(name)
     if name not in record.artifacts:
         raise NotFound(f"{record.spec.kind} {record.spec.id} has no artifact {name!r} (yet)")
-    return ArtifactResponse(store.path(record.spec.id, name), media_type=content_type(name))
+    return artifact_response(store, record.spec.id, name, content_type(name))
 
 
 def read_routes(dependency: Any, what: str) -> APIRouter:
@@ -84,22 +88,22 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         return plan_view(updated)
 
     @router.get("/{id}/video", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_video(record: dependency, store: StoreDep) -> FileResponse:
+    def get_video(record: dependency, store: StoreDep) -> Response:
         """The video: H.264 High, yuv420p, faststart (for plans); supports HTTP Range."""
         return _artifact(record, store, "video.mp4")
 
     @router.get("/{id}/trajectory", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_trajectory(record: dependency, store: StoreDep) -> FileResponse:
+    def get_trajectory(record: dependency, store: StoreDep) -> Response:
         """The hand trajectory (lvp.hand_trajectory/v1)."""
         return _artifact(record, store, "trajectory.json")
 
     @router.get("/{id}/commands", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_commands(record: dependency, store: StoreDep) -> FileResponse:
+    def get_commands(record: dependency, store: StoreDep) -> Response:
         """The robot commands (lvp.robot_commands/v1)."""
         return _artifact(record, store, "commands.json")
 
     @router.get("/{id}/artifacts/{name:path}", response_class=FileResponse, responses=ARTIFACT_RESPONSES)
-    def get_artifact(record: dependency, store: StoreDep, name: str) -> FileResponse:
+    def get_artifact(record: dependency, store: StoreDep, name: str) -> Response:
         """Any artifact listed in the manifest, by its name (e.g. stages/1/video.mp4)."""
         return _artifact(record, store, name)
 

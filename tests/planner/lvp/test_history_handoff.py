@@ -68,7 +68,7 @@ def test_stage_two_continues_from_stage_ones_float_frames(redis: Redis, settings
         options=options,
         jobs=plan_chain(2, "none")[:2],
     )
-    store = open_store(settings.store)
+    store = open_store(settings, redis)
     image = np.random.default_rng(0).integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
     png = io.BytesIO()
     Image.fromarray(image).save(png, format="PNG")
