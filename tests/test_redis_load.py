@@ -1,0 +1,59 @@
+"""Redis load per plan, counted: the commands the whole stack (gateway and the three workers, as processes) sends to
+a Redis of its own while one stub plan with a robot runs, less what the idle stack sends in the same time (workers'
+heartbeats and dequeue polls), from INFO commandstats. The README's capacity section quotes the printed figures."""
+
+import time
+from pathlib import Path
+
+import httpx
+from redis import Redis
+
+from cli.stack import Stack, free_port
+from tests.conftest import API_KEY
+from tests.test_plans_e2e import submit
+
+IDLE_WINDOW_S = 10.0
+POLL_INTERVAL_S = 1.0
+MAX_COMMANDS_PER_PLAN = 5000
+"""Well above what a plan needs today (see the README), low enough that a job polling Redis in a loop fails it."""
+
+
+def command_counts(redis: Redis) -> dict[str, int]:
+    stats: dict[str, dict[str, int]] = redis.info("commandstats")
+    return {name.removeprefix("cmdstat_"): int(fields["calls"]) for name, fields in stats.items()}
+
+
+def difference(after: dict[str, int], before: dict[str, int]) -> dict[str, int]:
+    return {name: calls - before.get(name, 0) for name, calls in after.items() if calls > before.get(name, 0)}
+
+
+def test_redis_commands_per_plan(tmp_path: Path) -> None:
+    # An embedded Redis of the stack's own (LVP_REDIS_URL empty): no other test's or developer's commands in it.
+    env = {"LVP_REDIS_URL": "", "LVP_STORE": str(tmp_path / "store"), "LVP_API_KEYS": API_KEY}
+    with Stack(env=env, port=free_port(), data=tmp_path) as stack, Redis.from_url(stack.env["LVP_REDIS_URL"]) as redis:
+        client = httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=30)
+        time.sleep(2)  # workers past their start-up registration
+        idle_start, t0 = command_counts(redis), time.monotonic()
+        time.sleep(IDLE_WINDOW_S)
+        idle = difference(command_counts(redis), idle_start)
+        idle_rate = sum(idle.values()) / (time.monotonic() - t0)
+
+        before, t1 = command_counts(redis), time.monotonic()
+        plan = submit(client, ["pick up the cup"], robot="franka_panda", seed="3")
+        polls = 0
+        while (plan := client.get(f"/v1/plans/{plan['id']}").json())["status"] not in ("succeeded", "failed"):
+            polls += 1
+            assert time.monotonic() - t1 < 300, plan
+            time.sleep(POLL_INTERVAL_S)
+        duration = time.monotonic() - t1
+        during = difference(command_counts(redis), before)
+        assert plan["status"] == "succeeded", plan
+
+    total = sum(during.values())
+    per_plan = total - idle_rate * duration
+    top = ", ".join(f"{name} {calls}" for name, calls in sorted(during.items(), key=lambda kv: -kv[1])[:8])
+    print(
+        f"\nredis commands: {total} during the plan ({duration:.1f} s, {polls} status polls), idle stack "
+        f"{idle_rate:.1f}/s, so {per_plan:.0f} per plan; most called: {top}"
+    )
+    assert 0 < per_plan < MAX_COMMANDS_PER_PLAN, (per_plan, during)
