@@ -1,10 +1,13 @@
 # The local stack: Redis, the gateway and one worker per queue, all sharing one artifact volume.
 #   docker compose up --build                                   CPU stub planner, API on 127.0.0.1:8000
 #   docker compose --profile gpu up --build --scale planner=0   the real LVP planner on an NVIDIA GPU instead
+#   docker compose --env-file docker/s3.env up --build          artifacts in S3: the `s3` profile's radosgw
 # (Both planners take jobs from the same queue: scale the stub to zero when the GPU one runs.)
 # Settings are the LVP_ variables of shared/settings.py. LVP_API_KEYS and LVP_ALLOW_ANONYMOUS come from the caller's
 # environment; LVP_MODEL_DIR names the host folder with the LVP checkpoint (mounted read-only for the GPU planner).
 # BASE_IMAGE (default python:3.11-slim) and REDIS_IMAGE (default redis:7) select the images everything starts from.
+# LVP_STORE (default: the shared artifacts volume) may name a bucket, s3://BUCKET/PREFIX, at LVP_S3_ENDPOINT_URL
+# (default: the s3 profile's radosgw) with the AWS_ credentials (default: the keys that radosgw is given).
 
 x-build: &build
   context: .
@@ -12,10 +15,17 @@ x-build: &build
   args:
     BASE_IMAGE: ${BASE_IMAGE:-python:3.11-slim}
 
+x-s3-keys: &s3-keys
+  AWS_ACCESS_KEY_ID: ${AWS_ACCESS_KEY_ID:-lvp-compose}
+  AWS_SECRET_ACCESS_KEY: ${AWS_SECRET_ACCESS_KEY:-lvp-compose-secret}
+
 x-service: &service
   environment: &environment
+    <<: *s3-keys
     LVP_REDIS_URL: redis://redis:6379/0
-    LVP_STORE: /var/lib/lvp/artifacts
+    LVP_STORE: ${LVP_STORE:-/var/lib/lvp/artifacts}
+    LVP_S3_ENDPOINT_URL: ${LVP_S3_ENDPOINT_URL:-http://s3:7480}
+    AWS_DEFAULT_REGION: us-east-1
   volumes:
     - artifacts:/var/lib/lvp/artifacts
   depends_on:
@@ -35,6 +45,24 @@ services:
       interval: 2s
       timeout: 3s
       retries: 30
+    restart: unless-stopped
+
+  # Profile s3: a one-node Ceph cluster with radosgw (docker/Dockerfile's radosgw stage), a user with the AWS_ keys
+  # above and the bucket `lvp`; objects live in memory, so they go with the container.
+  s3:
+    profiles: ["s3"]
+    build:
+      <<: *build
+      target: radosgw
+    environment:
+      S3_TEST_BUCKET: lvp
+      S3_TEST_ACCESS_KEY: ${AWS_ACCESS_KEY_ID:-lvp-compose}
+      S3_TEST_SECRET_KEY: ${AWS_SECRET_ACCESS_KEY:-lvp-compose-secret}
+    healthcheck:
+      test: ["CMD", "test", "-f", "/var/lib/lvp-s3/env"]
+      interval: 2s
+      timeout: 3s
+      retries: 60
     restart: unless-stopped
 
   gateway:

@@ -1,6 +1,7 @@
 # Images of the local stack, one stage per service. Build a stage with `--target NAME`:
 #   gateway, planner (stub backend), extractor, executor: CPU only, no torch;
 #   redis: Debian's redis-server, for machines that cannot pull the official redis image;
+#   radosgw: a one-node Ceph cluster with the RADOS Gateway (S3), Debian's packages, for the compose `s3` profile;
 #   planner-gpu: the real LVP backend, with PyPI's CUDA build of torch (several GB).
 # Each service installs only its own requirements file, which pulls in requirements/shared.txt.
 #
@@ -78,6 +79,17 @@ RUN apt-get update \
  && mkdir -p /data
 WORKDIR /data
 CMD ["redis-server", "--appendonly", "yes", "--dir", "/data", "--protected-mode", "no"]
+
+# The S3 server of the tests (scripts/s3_test_server.sh): monitor, manager and a memstore OSD on the container's
+# loopback, radosgw on every address of the container. Objects live in the OSD's memory: a restart loses them.
+FROM ${BASE_IMAGE} AS radosgw
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends ceph-mon ceph-mgr ceph-osd radosgw ceph-common curl python3 \
+ && rm -rf /var/lib/apt/lists/*
+COPY scripts/s3_test_server.sh /usr/local/bin/s3_test_server.sh
+ENV S3_TEST_DIR=/var/lib/lvp-s3 S3_TEST_HOST=127.0.0.1 S3_TEST_RGW_ADDR=0.0.0.0 S3_TEST_PORT=7480
+EXPOSE 7480
+CMD ["bash", "/usr/local/bin/s3_test_server.sh", "serve"]
 
 FROM base AS planner-gpu
 RUN pip install -r requirements/planner-lvp.txt

@@ -339,8 +339,10 @@ main() {
   while [[ $GATEWAY_PORT == "$REDIS_PORT" ]]; do GATEWAY_PORT=$(free_port); done
   write_override
 
-  # The GPU planner is never built here (PyPI's CUDA torch is several GB); its service must still be valid.
-  compose_files --profile gpu config --quiet || die "docker-compose.yml with the gpu profile is not valid"
+  # The GPU planner is never built here (PyPI's CUDA torch is several GB), nor the s3 profile's radosgw; their
+  # services must still be valid.
+  compose_files --profile gpu --profile s3 config --quiet ||
+    die "docker-compose.yml with the gpu and s3 profiles is not valid"
 
   # BuildKit (through the docker CLI, which compose finds on PATH: Debian's, not /usr/local/bin's) builds only the
   # stages a target needs and commits no layer for metadata steps; the images build side by side, sharing the base.

@@ -5,6 +5,7 @@
 #   scripts/s3_test_server.sh start   start it (installs the packages with apt when missing), print the env to use
 #   scripts/s3_test_server.sh env     print the env of the running server (shell `export` lines)
 #   scripts/s3_test_server.sh stop    stop every daemon it started and remove its dir
+#   scripts/s3_test_server.sh serve   start, then stay in the foreground until SIGTERM, then stop (a container's CMD)
 #
 # The cluster has one monitor and one manager, one OSD on memstore (objects in the OSD's memory: nothing written to
 # disk, nothing to format), pools of size 1, and no authentication (auth none: no keyrings, no cephx). radosgw
@@ -13,9 +14,11 @@
 # Environment:
 #   S3_TEST_DIR     its dir, pid files, logs and env file (default /tmp/lvp-s3-test); one server per dir
 #   S3_TEST_HOST    address every daemon binds (default 127.0.0.1; the multi-host test passes a namespace address)
+#   S3_TEST_RGW_ADDR  address radosgw alone binds (default S3_TEST_HOST; the compose image: 0.0.0.0)
 #   S3_TEST_PORT    radosgw's port (default: a free one)
 #   S3_TEST_BUCKET  the bucket it creates (default lvp-test)
 #   S3_TEST_MEMORY_MB  the OSD's memstore size (default 2048)
+#   S3_TEST_ACCESS_KEY, S3_TEST_SECRET_KEY  the user's keys (defaults: fixed test keys)
 #
 # The env it prints (the store tests read these names; LVP_STORE and LVP_S3_ENDPOINT_URL point the service at it):
 #   LVP_TEST_S3_ENDPOINT, LVP_TEST_S3_BUCKET, LVP_TEST_S3_ACCESS_KEY, LVP_TEST_S3_SECRET_KEY, LVP_TEST_S3_REGION,
@@ -26,8 +29,9 @@ DIR=${S3_TEST_DIR:-/tmp/lvp-s3-test}
 HOST=${S3_TEST_HOST:-127.0.0.1}
 BUCKET=${S3_TEST_BUCKET:-lvp-test}
 MEMORY_MB=${S3_TEST_MEMORY_MB:-2048}
-ACCESS_KEY=lvptestaccesskey
-SECRET_KEY=lvptestsecretkey0123456789
+RGW_ADDR=${S3_TEST_RGW_ADDR:-$HOST}
+ACCESS_KEY=${S3_TEST_ACCESS_KEY:-lvptestaccesskey}
+SECRET_KEY=${S3_TEST_SECRET_KEY:-lvptestsecretkey0123456789}
 EMPTY_SHA256=e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855 # curl signs no payload hash itself
 REGION=us-east-1 # radosgw's default zonegroup answers to any region name in a signature; boto3 needs one
 PACKAGES=(ceph-mon ceph-mgr ceph-osd radosgw ceph-common)
@@ -120,9 +124,8 @@ osd max object name len = 460
 osd max object namespace len = 64
 
 [client.rgw]
-rgw frontends = beast endpoint=$HOST:$2
+rgw frontends = beast endpoint=$RGW_ADDR:$2
 rgw data = $DIR/rgw
-rgw dns name = $HOST
 rgw enable usage log = false
 rgw thread pool size = 64
 EOF
@@ -203,6 +206,10 @@ start() {
   cat "$DIR/env"
 }
 
+alive() { # a process that exited but was not reaped yet (a zombie) is not alive
+  [[ -r /proc/$1/stat ]] && [[ $(awk '{print $3}' "/proc/$1/stat" 2>/dev/null) != Z ]]
+}
+
 stop() {
   local pidfile pid i
   [[ -d $DIR/run ]] || return 0
@@ -214,7 +221,7 @@ stop() {
     # Only a daemon that runs from this dir's conf (a pid file can outlive its process, and pids are reused).
     if tr '\0' ' ' <"/proc/$pid/cmdline" 2>/dev/null | grep -qF -- "$DIR/ceph.conf"; then
       kill "$pid" 2>/dev/null || true
-      for ((i = 0; i < 40; i++)); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
+      for ((i = 0; i < 40; i++)); do alive "$pid" || break; sleep 0.25; done
       kill -9 "$pid" 2>/dev/null || true
     fi
   done
@@ -222,12 +229,22 @@ stop() {
   log "stopped"
 }
 
+serve() {
+  start
+  trap 'stop; exit 0' TERM INT
+  local pid
+  pid=$(cat "$DIR/run/client.rgw.pid")
+  while kill -0 "$pid" 2>/dev/null; do sleep 1 & wait $!; done
+  die "radosgw exited (log: $DIR/log/client.rgw.log)"
+}
+
 case ${1:-} in
   start) start ;;
+  serve) serve ;;
   stop) stop ;;
   env) [[ -f $DIR/env ]] && cat "$DIR/env" || die "no server running in $DIR" ;;
   *)
-    echo "usage: $0 start|stop|env" >&2
+    echo "usage: $0 start|stop|env|serve" >&2
     exit 2
     ;;
 esac

@@ -20,7 +20,15 @@ GPU_STAGE = "planner-gpu"
 
 COMPOSE = yaml.safe_load(COMPOSE_FILE.read_text())
 SERVICES: dict[str, dict] = COMPOSE["services"]
-BUILT = {name: spec for name, spec in SERVICES.items() if "build" in spec}
+S3_SERVICE = "s3"
+BUILT = {name: spec for name, spec in SERVICES.items() if "build" in spec and name != S3_SERVICE}
+"""The service images: every one but the s3 profile's radosgw, which runs no Python."""
+
+
+def default(value: str) -> str:
+    """What a compose value `${NAME:-default}` is when NAME is unset."""
+    match = re.fullmatch(r"\$\{[A-Z0-9_]+:-(.*)\}", value)
+    return match.group(1) if match else value
 
 
 def dockerfile_stages() -> dict[str, dict]:
@@ -107,10 +115,10 @@ def test_every_lvp_variable_is_a_setting() -> None:
 
 def test_services_share_one_artifact_volume_at_the_store_path() -> None:
     for service, spec in BUILT.items():
-        store = spec["environment"]["LVP_STORE"]
+        store = default(spec["environment"]["LVP_STORE"])
         mounts = {volume.split(":")[1]: volume.split(":")[0] for volume in spec["volumes"]}
         assert mounts.get(store) == "artifacts", f"{service}: the artifacts volume is not mounted at {store}"
-    assert {spec["environment"]["LVP_STORE"] for spec in BUILT.values()} == {"/var/lib/lvp/artifacts"}
+    assert {default(spec["environment"]["LVP_STORE"]) for spec in BUILT.values()} == {"/var/lib/lvp/artifacts"}
 
 
 def test_build_targets_are_stages_and_only_the_gpu_planner_installs_torch() -> None:
@@ -145,3 +153,20 @@ def test_redis_keeps_an_append_only_file_on_a_volume() -> None:
     command = redis["command"]
     assert command[command.index("--appendonly") + 1] == "yes"
     assert any(volume.endswith(":/data") for volume in redis["volumes"])
+
+
+def test_s3_profile_points_every_service_at_its_radosgw() -> None:
+    s3 = SERVICES[S3_SERVICE]
+    assert s3["profiles"] == ["s3"] and s3["build"]["target"] == "radosgw"
+    assert "radosgw" in dockerfile_stages()
+    env_file = dict(line.split("=", 1) for line in (ROOT / "docker" / "s3.env").read_text().splitlines() if "=" in line)
+    assert env_file["COMPOSE_PROFILES"] == "s3"
+    bucket = env_file["LVP_STORE"].removeprefix("s3://").split("/")[0]
+    assert bucket == s3["environment"]["S3_TEST_BUCKET"]
+    port = re.search(r"S3_TEST_PORT=(\d+)", DOCKERFILE.read_text())
+    assert port is not None
+    for service, spec in BUILT.items():
+        env = spec["environment"]
+        assert default(env["LVP_S3_ENDPOINT_URL"]) == f"http://{S3_SERVICE}:{port.group(1)}", service
+        assert env["AWS_ACCESS_KEY_ID"] == s3["environment"]["S3_TEST_ACCESS_KEY"], service
+        assert env["AWS_SECRET_ACCESS_KEY"] == s3["environment"]["S3_TEST_SECRET_KEY"], service
