@@ -1,6 +1,7 @@
 """Redis load per plan, counted: the commands the whole stack (gateway and the three workers, as processes) sends to
-a Redis of its own while one stub plan with a robot runs, less what the idle stack sends in the same time (workers'
-heartbeats and dequeue polls), from INFO commandstats. The README's capacity section quotes the printed figures."""
+a Redis of its own while a stub plan with a robot runs (one stage, then two), less what the idle stack sends in the
+same time (workers' heartbeats and dequeue polls), from INFO commandstats; the client polls the plan's status once a
+second meanwhile. The README's capacity section quotes the printed figures (`pytest -s tests/test_redis_load.py`)."""
 
 import time
 from pathlib import Path
@@ -27,6 +28,19 @@ def difference(after: dict[str, int], before: dict[str, int]) -> dict[str, int]:
     return {name: calls - before.get(name, 0) for name, calls in after.items() if calls > before.get(name, 0)}
 
 
+def run_plan(client: httpx.Client, redis: Redis, stages: int) -> tuple[dict[str, int], float, int]:
+    """Commands sent while one plan of `stages` stages with a robot runs, its duration, and the status polls."""
+    before, t0 = command_counts(redis), time.monotonic()
+    plan = submit(client, ["pick up the cup", "put it in the bowl"][:stages], robot="franka_panda", seed="3")
+    polls = 0
+    while (plan := client.get(f"/v1/plans/{plan['id']}").json())["status"] not in ("succeeded", "failed"):
+        polls += 1
+        assert time.monotonic() - t0 < 300, plan
+        time.sleep(POLL_INTERVAL_S)
+    assert plan["status"] == "succeeded", plan
+    return difference(command_counts(redis), before), time.monotonic() - t0, polls
+
+
 def test_redis_commands_per_plan(tmp_path: Path) -> None:
     # An embedded Redis of the stack's own (LVP_REDIS_URL empty): no other test's or developer's commands in it.
     env = {"LVP_REDIS_URL": "", "LVP_STORE": str(tmp_path / "store"), "LVP_API_KEYS": API_KEY}
@@ -35,25 +49,18 @@ def test_redis_commands_per_plan(tmp_path: Path) -> None:
         time.sleep(2)  # workers past their start-up registration
         idle_start, t0 = command_counts(redis), time.monotonic()
         time.sleep(IDLE_WINDOW_S)
-        idle = difference(command_counts(redis), idle_start)
-        idle_rate = sum(idle.values()) / (time.monotonic() - t0)
+        idle_rate = sum(difference(command_counts(redis), idle_start).values()) / (time.monotonic() - t0)
+        runs = {stages: run_plan(client, redis, stages) for stages in (1, 2)}
 
-        before, t1 = command_counts(redis), time.monotonic()
-        plan = submit(client, ["pick up the cup"], robot="franka_panda", seed="3")
-        polls = 0
-        while (plan := client.get(f"/v1/plans/{plan['id']}").json())["status"] not in ("succeeded", "failed"):
-            polls += 1
-            assert time.monotonic() - t1 < 300, plan
-            time.sleep(POLL_INTERVAL_S)
-        duration = time.monotonic() - t1
-        during = difference(command_counts(redis), before)
-        assert plan["status"] == "succeeded", plan
-
-    total = sum(during.values())
-    per_plan = total - idle_rate * duration
-    top = ", ".join(f"{name} {calls}" for name, calls in sorted(during.items(), key=lambda kv: -kv[1])[:8])
-    print(
-        f"\nredis commands: {total} during the plan ({duration:.1f} s, {polls} status polls), idle stack "
-        f"{idle_rate:.1f}/s, so {per_plan:.0f} per plan; most called: {top}"
-    )
-    assert 0 < per_plan < MAX_COMMANDS_PER_PLAN, (per_plan, during)
+    print(f"\nredis commands, idle stack (3 workers, gateway): {idle_rate:.1f}/s")
+    per_plan = {}
+    for stages, (during, duration, polls) in runs.items():
+        total = sum(during.values())
+        per_plan[stages] = total - idle_rate * duration
+        top = ", ".join(f"{name} {calls}" for name, calls in sorted(during.items(), key=lambda kv: -kv[1])[:8])
+        print(
+            f"{stages}-stage plan: {total} during it ({duration:.1f} s, {polls} status polls), "
+            f"{per_plan[stages]:.0f} less the idle rate; most called: {top}"
+        )
+    print(f"each further stage: {per_plan[2] - per_plan[1]:.0f}")
+    assert 0 < per_plan[1] < per_plan[2] < MAX_COMMANDS_PER_PLAN, (per_plan, runs)
