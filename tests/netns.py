@@ -7,9 +7,12 @@ service's, a signal reaches it). The test process talks to the hosts from a thre
 namespace (`Network.thread_on`): sockets belong to the namespace of the thread that opens them. Needs root.
 """
 
+import contextlib
 import ctypes
 import os
+import re
 import shutil
+import signal
 import subprocess
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -35,6 +38,23 @@ def ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, text=True)
 
 
+def delete_namespace(namespace: str) -> None:
+    """Kill what still runs in it (a daemon that outlived its test), then remove it."""
+    pids = subprocess.run(["ip", "netns", "pids", namespace], capture_output=True, text=True).stdout.split()
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(int(pid), signal.SIGKILL)
+    subprocess.run(["ip", "netns", "del", namespace], capture_output=True)
+
+
+def sweep_stale_namespaces() -> None:
+    """Namespaces `lvp<pid>-*` of test runs whose process is gone (killed before their teardown ran)."""
+    listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    for line in listed.splitlines():
+        if (match := re.match(r"(lvp(\d+)-\S+)", line)) and not os.path.exists(f"/proc/{match.group(2)}"):
+            delete_namespace(match.group(1))
+
+
 @dataclass
 class Host:
     name: str
@@ -45,13 +65,15 @@ class Host:
 
 @dataclass
 class Network:
-    """Namespaces named `<tag>-<host>`; `close` removes them all (and with them their links)."""
+    """Namespaces named `<tag>-<host>` (tag `lvp<pid>`); `close` removes them all, with their links and anything
+    still running in them."""
 
     tag: str
     hosts: dict[str, Host] = field(default_factory=dict)
     _executors: list[ThreadPoolExecutor] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        sweep_stale_namespaces()
         self.bridge = f"{self.tag}-bridge"
         ip("netns", "add", self.bridge)
         ip("-n", self.bridge, "link", "add", "br0", "type", "bridge")
@@ -90,8 +112,8 @@ class Network:
         for executor in self._executors:
             executor.shutdown(wait=False, cancel_futures=True)
         for host in self.hosts.values():
-            subprocess.run(["ip", "netns", "del", host.namespace], capture_output=True)
-        subprocess.run(["ip", "netns", "del", self.bridge], capture_output=True)
+            delete_namespace(host.namespace)
+        delete_namespace(self.bridge)
 
 
 @dataclass
