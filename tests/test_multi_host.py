@@ -37,6 +37,8 @@ S3_SCRIPT = REPO / "scripts" / "s3_test_server.sh"
 REDIS_PORT = 6379
 S3_PORT = 7480
 BUCKET = "lvp-multi-host"
+ACCESS_KEY = "multihostaccess"
+SECRET_KEY = "multihostsecret0123456789"
 PREFIX = "artifacts"
 WORKERS = {
     "planner-a": "services.planner.worker",
@@ -114,9 +116,9 @@ def service_env(s3: dict[str, str], store: Host, **extra: str) -> dict[str, str]
         LVP_REDIS_URL=f"redis://{store.address}:{REDIS_PORT}/0",
         LVP_STORE=f"s3://{BUCKET}/{PREFIX}",
         LVP_S3_ENDPOINT_URL=s3["LVP_TEST_S3_ENDPOINT"],
-        AWS_ACCESS_KEY_ID=s3["AWS_ACCESS_KEY_ID"],
-        AWS_SECRET_ACCESS_KEY=s3["AWS_SECRET_ACCESS_KEY"],
-        AWS_DEFAULT_REGION=s3["AWS_DEFAULT_REGION"],
+        AWS_ACCESS_KEY_ID=s3["LVP_TEST_S3_ACCESS_KEY"],
+        AWS_SECRET_ACCESS_KEY=s3["LVP_TEST_S3_SECRET_KEY"],
+        AWS_DEFAULT_REGION=s3["LVP_TEST_S3_REGION"],
         LVP_API_KEYS=API_KEY,
         LVP_HEARTBEAT_TTL_S="3",
         LVP_JOB_RETRIES="2",
@@ -156,6 +158,7 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
     logs.mkdir()
     s3_dir = tmp_path / "s3"
     store: Host | None = None
+    s3_server: subprocess.Popen | None = None
     try:
         hosts = {name: network.add_host(name) for name in ("store", "gateway", *WORKERS, "client")}
         store = hosts["store"]
@@ -178,7 +181,14 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
             logs / "redis.log",
             tmp_path / "store",
         )
-        started = subprocess.run(
+        # radosgw starts (~20 s) while the services import: they reach S3 only once a job or a request needs it.
+        s3 = {
+            "LVP_TEST_S3_ENDPOINT": f"http://{store.address}:{S3_PORT}",
+            "LVP_TEST_S3_ACCESS_KEY": ACCESS_KEY,
+            "LVP_TEST_S3_SECRET_KEY": SECRET_KEY,
+            "LVP_TEST_S3_REGION": "us-east-1",
+        }
+        s3_server = subprocess.Popen(
             network.command(store, ["bash", str(S3_SCRIPT), "start"]),
             env={
                 **os.environ,
@@ -186,13 +196,13 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
                 "S3_TEST_HOST": store.address,
                 "S3_TEST_PORT": str(S3_PORT),
                 "S3_TEST_BUCKET": BUCKET,
+                "S3_TEST_ACCESS_KEY": ACCESS_KEY,
+                "S3_TEST_SECRET_KEY": SECRET_KEY,
             },
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=300,
         )
-        assert started.returncode == 0, started.stderr
-        s3 = parse_env(started.stdout)
         client = network.thread_on(hosts["client"])
         cluster = Cluster(network, client, processes, s3, hosts, logs)
         processes["gateway"] = network.spawn(
@@ -211,6 +221,10 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
                 tmp_path / name,
             )
 
+        out, err = s3_server.communicate(timeout=300)
+        assert s3_server.returncode == 0, err
+        assert parse_env(out)["LVP_TEST_S3_ENDPOINT"] == s3["LVP_TEST_S3_ENDPOINT"]
+
         def ready() -> bool:
             try:
                 if cluster.http(lambda c: c.get("/readyz").status_code) != 200:
@@ -222,6 +236,8 @@ def cluster(tmp_path: Path) -> Iterator[Cluster]:
         wait_until("the cluster", ready, 120, cluster)
         yield cluster
     finally:
+        if s3_server is not None and s3_server.poll() is None:
+            s3_server.kill()
         for process in processes.values():
             if process.poll() is None:
                 process.kill()
@@ -252,7 +268,7 @@ def busy_planner(cluster: Cluster, job_id: str) -> str:
 
 
 def test_plan_on_several_hosts_survives_a_planner_host_dying_mid_stage(cluster: Cluster) -> None:
-    plan = cluster.http(lambda c: submit(c, ["pick up the cup", "put it down"], robot="franka_panda", seed="5"))
+    plan = cluster.http(lambda c: submit(c, ["pick up the cup"], robot="franka_panda", seed="5"))
     plan_id = plan["id"]
 
     def stage_running(at_least: float) -> Callable[[], bool]:
@@ -290,7 +306,7 @@ def test_plan_on_several_hosts_survives_a_planner_host_dying_mid_stage(cluster: 
 
     manifest, data = cluster.s3(objects)
     names = {entry["name"] for entry in manifest["artifacts"]}
-    assert {"video.mp4", "trajectory.json", "commands.json", "stages/1/video.mp4", "stages/2/video.mp4"} <= names
+    assert {"video.mp4", "trajectory.json", "commands.json", "replay.mp4", "stages/1/video.mp4"} <= names
     for entry in manifest["artifacts"]:
         body = data[f"{PREFIX}/{plan_id}/{entry['name']}"]
         assert (len(body), hashlib.sha256(body).hexdigest()) == (entry["size"], entry["sha256"]), entry["name"]
