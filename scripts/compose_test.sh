@@ -8,7 +8,8 @@
 # a Debian base is made with debootstrap from the machine's apt mirror and cached under ~/.cache/lvp.
 #
 # Environment: BASE_IMAGE (build from this image instead of pulling or making one), STORAGE_DRIVER (overlay2 on a
-# tmpfs by default, vfs on disk as the fallback), TMPFS_SIZE (12g), KEEP_WORK=1 (keep the logs in the temp dir).
+# tmpfs by default, vfs on disk as the fallback), TMPFS_SIZE (12g), KEEP_WORK=1 (keep the logs in the temp dir),
+# COMPOSE_S3=1 (the `s3` profile: radosgw's image too, and every service on LVP_STORE=s3://lvp/artifacts).
 set -euo pipefail
 
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -200,12 +201,22 @@ write_override() {
       echo "    build: {context: ., dockerfile: docker/Dockerfile, target: redis, network: host,"
       echo "            args: {BASE_IMAGE: '$BASE_IMAGE'}}"
     fi
+    if [[ -n ${COMPOSE_S3:-} ]]; then
+      echo "  s3:"
+      echo "    network_mode: host"
+      echo "    build: {network: host}"
+      echo "    environment: {S3_TEST_RGW_ADDR: 127.0.0.1, S3_TEST_PORT: '$S3_PORT'}"
+    fi
     for service in "${APP_SERVICES[@]}"; do
       echo "  $service:"
       echo "    network_mode: host"
       echo "    build: {network: host}"
       echo "    environment:"
       echo "      LVP_REDIS_URL: redis://127.0.0.1:$REDIS_PORT/0"
+      if [[ -n ${COMPOSE_S3:-} ]]; then
+        echo "      LVP_STORE: s3://lvp/artifacts"
+        echo "      LVP_S3_ENDPOINT_URL: http://127.0.0.1:$S3_PORT"
+      fi
       if [[ $service == gateway ]]; then
         echo "      LVP_HOST: 127.0.0.1"
         echo "      LVP_PORT: '$GATEWAY_PORT'"
@@ -231,7 +242,8 @@ compose_files() {
 }
 
 compose() {
-  "$COMPOSE" --project-name "$PROJECT" --project-directory "$REPO" -f "$WORK/compose.test.yml" "$@"
+  "$COMPOSE" --project-name "$PROJECT" --project-directory "$REPO" -f "$WORK/compose.test.yml" \
+    ${COMPOSE_S3:+--profile s3} "$@"
 }
 
 show_logs() {
@@ -337,6 +349,8 @@ main() {
   REDIS_PORT=$(free_port)
   GATEWAY_PORT=$(free_port)
   while [[ $GATEWAY_PORT == "$REDIS_PORT" ]]; do GATEWAY_PORT=$(free_port); done
+  S3_PORT=$(free_port)
+  while [[ $S3_PORT == "$REDIS_PORT" || $S3_PORT == "$GATEWAY_PORT" ]]; do S3_PORT=$(free_port); done
   write_override
 
   # The GPU planner is never built here (PyPI's CUDA torch is several GB), nor the s3 profile's radosgw; their
