@@ -120,8 +120,6 @@ mgr initial modules =
 osd data = $DIR/osd/\$cluster-\$id
 osd objectstore = memstore
 memstore device bytes = $((MEMORY_MB * 1024 * 1024))
-osd max object name len = 460
-osd max object namespace len = 64
 
 [client.rgw]
 rgw frontends = beast endpoint=$RGW_ADDR:$2
@@ -162,6 +160,8 @@ write_env() {
 
 start() {
   if [[ -f $DIR/env ]]; then die "$DIR holds a running server (stop it first, or set S3_TEST_DIR)"; fi
+  # A dir left by a failed start is cleared; any other dir with something in it is not ours to delete.
+  if [[ -d $DIR && ! -f $DIR/ceph.conf && -n $(ls -A "$DIR") ]]; then die "$DIR is not empty"; fi
   install_packages
   rm -rf "$DIR"
   STARTING=1
@@ -197,8 +197,8 @@ start() {
   radosgw-admin "${conf[@]}" user create --uid lvp-test --display-name "LVP tests" \
     --access-key "$ACCESS_KEY" --secret-key "$SECRET_KEY" >"$DIR/log/user.json" ||
     die "radosgw-admin user create"
-  curl --silent --show-error --fail --noproxy '*' --max-time 30 -X PUT \
-    --aws-sigv4 "aws:amz:$REGION:s3" -H "x-amz-content-sha256: $EMPTY_SHA256" --user "$ACCESS_KEY:$SECRET_KEY" "http://$HOST:$RGW_PORT/$BUCKET" ||
+  curl --silent --show-error --fail --noproxy '*' --max-time 30 -X PUT --aws-sigv4 "aws:amz:$REGION:s3" \
+    -H "x-amz-content-sha256: $EMPTY_SHA256" --user "$ACCESS_KEY:$SECRET_KEY" "http://$HOST:$RGW_PORT/$BUCKET" ||
     die "creating the bucket $BUCKET"
   write_env
   STARTING=
@@ -212,7 +212,7 @@ alive() { # a process that exited but was not reaped yet (a zombie) is not alive
 
 stop() {
   local pidfile pid i
-  [[ -d $DIR/run ]] || return 0
+  [[ -f $DIR/ceph.conf ]] || return 0 # nothing of ours there
   # radosgw first (it holds the cluster's clients), then the OSD, the manager and the monitor.
   for name in client.rgw osd.0 mgr.x mon.a; do
     pidfile=$DIR/run/$name.pid
