@@ -7,6 +7,8 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from shared.logs import LogFormat, LogLevel
+
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="LVP_", extra="ignore")
@@ -85,6 +87,15 @@ class Settings(BaseSettings):
     redis_pool_size: int = Field(
         64, ge=1, description="Redis connections per gateway client pool; more concurrent requests wait for one."
     )
+    log_format: LogFormat = Field("text", description="Log lines as readable `text` or one JSON object per line.")
+    log_level: LogLevel = Field(
+        "info", description="Lowest level logged; `debug` also lets MediaPipe's native start-up lines through."
+    )
+    metrics_key: str = Field(
+        "", description="When set, `GET /metrics` (gateway and workers) needs `Authorization: Bearer <this>`."
+    )
+    metrics_port: int = Field(0, ge=0, le=65535, description="Port of a worker's own /metrics (job metrics); 0: none.")
+    metrics_host: str = Field("127.0.0.1", description="Bind address of a worker's /metrics.")
 
     def keys(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]

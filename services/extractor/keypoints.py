@@ -19,6 +19,7 @@ import numpy as np
 from mediapipe.tasks.python import vision
 from mediapipe.tasks.python.core.base_options import BaseOptions
 
+from shared.logs import native_noise_dropped
 from shared.schemas.common import HandSide
 
 NUM_KEYPOINTS = 21
@@ -92,7 +93,8 @@ class HandKeypointDetector:
                 min_hand_presence_confidence=MIN_SCORE,
                 min_tracking_confidence=MIN_SCORE,
             )
-            self._landmarkers[num_hands] = vision.HandLandmarker.create_from_options(options)
+            with native_noise_dropped():  # LiteRT's start-up INFO lines (shared.logs)
+                self._landmarkers[num_hands] = vision.HandLandmarker.create_from_options(options)
         return self._landmarkers[num_hands]
 
     def warm_up(self) -> None:

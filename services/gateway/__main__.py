@@ -2,8 +2,10 @@
 
 from services.gateway.app import create_app
 from services.gateway.server import serve
+from shared.logs import configure
 from shared.settings import get_settings
 
 if __name__ == "__main__":
     settings = get_settings()
+    configure(settings.log_format, settings.log_level)
     serve(create_app(settings), settings)

@@ -14,13 +14,15 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.openapi.utils import get_openapi
 
 from services.gateway import problems
+from services.gateway.access_log import AccessLog
 from services.gateway.body_limit import BodyLimit
 from services.gateway.connections import connect_gateway, connect_gateway_async
 from services.gateway.executor_answers import ANSWER_TIMEOUT_S
 from services.gateway.head import HeadAsGet
+from services.gateway.metrics import GatewayMetrics
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
-from services.gateway.routes import executions, exports, extractions, health, plans, viewer
+from services.gateway.routes import executions, exports, extractions, health, metrics, plans, viewer
 from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from services.gateway.views import plan_json
 from shared.records import PlanRecords
@@ -49,6 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.answers = connect_gateway(settings, command_timeout_s=ANSWER_TIMEOUT_S + 5)
         app.state.records = PlanRecords(app.state.redis, ttl_s=settings.retention_days * 86400)
         app.state.record_cache = RecordCache(app.state.aredis, plan_json)
+        app.state.metrics.watch(app.state.redis)
         tasks = [
             asyncio.create_task(_sweep_forever(app, settings)),
             asyncio.create_task(app.state.record_cache.listen()),
@@ -67,8 +70,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.store = open_store(settings.store)
     problems.install(app)
     app.add_middleware(BodyLimit, limits=BODY_LIMITS)
+    app.state.metrics = GatewayMetrics()
+    app.add_middleware(AccessLog, metrics=app.state.metrics)
     app.add_middleware(HeadAsGet)
     app.include_router(health.router)
+    app.include_router(metrics.router)
     app.include_router(plans.router)
     app.include_router(extractions.router)
     app.include_router(executions.router)

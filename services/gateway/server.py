@@ -28,7 +28,8 @@ def config(app: FastAPI, settings: Settings, **overrides: object) -> uvicorn.Con
         "timeout_keep_alive": KEEP_ALIVE_S,
         "timeout_graceful_shutdown": SHUTDOWN_S,
         "log_level": "warning",
-        "access_log": False,
+        "log_config": None,  # uvicorn's records go to the root logger, in LVP_LOG_FORMAT (shared.logs)
+        "access_log": False,  # services.gateway.access_log writes one line per request
         **overrides,
     }
     return uvicorn.Config(app, **options)  # type: ignore[arg-type]

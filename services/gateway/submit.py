@@ -62,7 +62,7 @@ async def accept(
         if claim.plan_id is not None and (earlier := records.get(claim.plan_id)) is not None:
             return _accepted(response, earlier)
     try:
-        spec = build()
+        spec = build().model_copy(update={"request_id": request.state.request_id})
         record = await run_in_threadpool(_store_and_enqueue, spec, inputs, settings, records, store, redis)
     except BaseException:  # whatever the error, a 500 included, a retry with the same key must not wait for it
         if claim is not None:

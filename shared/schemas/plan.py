@@ -139,6 +139,7 @@ class PlanSpec(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Intrinsics of the planner frame (832x480), pixels.")
     intrinsics_source: Literal["request", "default"] = "default"
     jobs: list[JobRef]
+    request_id: str | None = Field(None, description="X-Request-ID of the request that created it; its jobs log it.")
 
 
 class ExtractionQuality(Contract):

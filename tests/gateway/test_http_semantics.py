@@ -49,7 +49,8 @@ def test_head_answers_like_get_without_a_body(api: httpx.Client, settings: Setti
         head = api.head(path, timeout=10)
         assert head.status_code == status and head.content == b"", path
         for name in COMPARED:
-            assert head.headers.get(name) == headers.get(name), (path, name)
+            if (path, name) != ("/metrics", "content-length"):  # it counts the requests in between
+                assert head.headers.get(name) == headers.get(name), (path, name)
 
 
 def test_if_none_match_with_the_current_etag_is_304(api: httpx.Client, plan: str) -> None:
