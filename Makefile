@@ -2,16 +2,22 @@
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+# The stamp is named after the content of what the environment is installed from, not compared by time: a clone,
+# a checkout or a pull that rewrites those files unchanged gives them new times, and would reinstall for nothing.
+INSTALLED_FROM := $(sort $(wildcard requirements/*.txt)) pyproject.toml
+STAMP := $(VENV)/.installed-$(shell cat $(INSTALLED_FROM) | sha256sum | cut -c1-16)
 
 .PHONY: setup serve demo test lint bench openapi compose-test clean
 
-$(STAMP): requirements/*.txt pyproject.toml
+# PYTHONWARNINGS: setuptools warns on every editable install that folders named like the packages may shadow
+# them; here those folders are the packages.
+$(STAMP):
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements/dev.txt
-	$(PY) -m pip install --quiet --no-deps -e .
+	PYTHONWARNINGS=ignore $(PY) -m pip install --quiet --no-deps -e .
 	$(PY) -m services.extractor.hand_model
+	rm -f $(VENV)/.installed*
 	touch $(STAMP)
 
 setup: $(STAMP)
