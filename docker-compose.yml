@@ -5,6 +5,9 @@
 # Settings are the LVP_ variables of shared/settings.py. LVP_API_KEYS and LVP_ALLOW_ANONYMOUS come from the caller's
 # environment; LVP_MODEL_DIR names the host folder with the LVP checkpoint (mounted read-only for the GPU planner).
 # BASE_IMAGE (default python:3.11-slim) and REDIS_IMAGE (default redis:7) select the images everything starts from.
+# Metrics: the gateway's /metrics (port 8000) tells requests, plans, queues and workers; each worker serves its own
+# job metrics on LVP_METRICS_PORT (planner 9101, extractor 9102, executor 9103): scrape all four. LVP_METRICS_KEY,
+# LVP_LOG_FORMAT and LVP_LOG_LEVEL come from the caller's environment.
 
 x-build: &build
   context: .
@@ -16,6 +19,10 @@ x-service: &service
   environment: &environment
     LVP_REDIS_URL: redis://redis:6379/0
     LVP_STORE: /var/lib/lvp/artifacts
+    LVP_LOG_FORMAT: ${LVP_LOG_FORMAT:-text}
+    LVP_LOG_LEVEL: ${LVP_LOG_LEVEL:-info}
+    LVP_METRICS_KEY: ${LVP_METRICS_KEY:-}
+    LVP_METRICS_HOST: 0.0.0.0
   volumes:
     - artifacts:/var/lib/lvp/artifacts
   depends_on:
@@ -61,6 +68,7 @@ services:
     environment:
       <<: *environment
       LVP_PLANNER_BACKEND: stub
+      LVP_METRICS_PORT: 9101
 
   extractor:
     <<: *service
@@ -71,6 +79,7 @@ services:
     environment:
       <<: *environment
       LVP_HAND_MODEL: /models/hand_landmarker.task
+      LVP_METRICS_PORT: 9102
 
   executor:
     <<: *service
@@ -78,6 +87,9 @@ services:
       <<: *build
       target: executor
     command: ["python", "-m", "services.executor.worker"]
+    environment:
+      <<: *environment
+      LVP_METRICS_PORT: 9103
 
   planner-gpu:
     <<: *service
@@ -90,6 +102,7 @@ services:
       <<: *environment
       LVP_PLANNER_BACKEND: lvp
       LVP_MODEL_DIR: /models/lvp
+      LVP_METRICS_PORT: 9101
     volumes:
       - artifacts:/var/lib/lvp/artifacts
       - ${LVP_MODEL_DIR:-./models}:/models/lvp:ro

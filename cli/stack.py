@@ -123,13 +123,19 @@ class Stack:
         port: int | None = None,
         data: Path | None = None,
         services: dict[str, str] = SERVICES,
+        logs: Path | None = None,
     ) -> None:
         """`data`: the folder that holds the embedded Redis's `redis/` folder; default: the store's parent
-        folder, so that plan records and artifacts live side by side."""
+        folder, so that plan records and artifacts live side by side. `logs`: a folder where each service's output
+        goes, to `<name>.log` (appended across restarts); default: this process's own stdout and stderr.
+
+        With LVP_METRICS_PORT set to P, the workers serve their metrics on P, P + 1, ... in the order of
+        `services` (one host, one port each)."""
         self.env = {**os.environ, **(env or {})}
         self.port = port or int(self.env.get("LVP_PORT", "8000"))
         self.data = data or Path(self.env.get("LVP_STORE", "./data/artifacts")).parent
         self.services = services
+        self.logs = logs
         self.redis: EmbeddedRedis | None = None
         self.processes: dict[str, subprocess.Popen] = {}
         self.failure: str | None = None
@@ -162,9 +168,24 @@ class Stack:
 
     def spawn(self, name: str) -> subprocess.Popen:
         """(Re)start one service process."""
-        process = subprocess.Popen([sys.executable, "-m", self.services[name]], env=self.env)
+        env = {**self.env, **self._metrics_port(name)}
+        if self.logs is None:
+            process = subprocess.Popen([sys.executable, "-m", self.services[name]], env=env)
+        else:
+            self.logs.mkdir(parents=True, exist_ok=True)
+            with (self.logs / f"{name}.log").open("ab") as log:
+                process = subprocess.Popen(
+                    [sys.executable, "-m", self.services[name]], env=env, stdout=log, stderr=subprocess.STDOUT
+                )
         self.processes[name] = process
         return process
+
+    def _metrics_port(self, name: str) -> dict[str, str]:
+        base = int(self.env.get("LVP_METRICS_PORT") or 0)
+        workers = [service for service in self.services if service != "gateway"]
+        if not base or name not in workers:
+            return {}
+        return {"LVP_METRICS_PORT": str(base + workers.index(name))}
 
     def wait_ready(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

@@ -50,12 +50,13 @@ def test_a_request_id_is_returned_logged_and_stored_with_the_plan(
 
 
 def test_a_request_without_an_id_gets_a_new_one_each_time(gateway: Gateway, caplog: pytest.LogCaptureFixture) -> None:
-    caplog.set_level(logging.INFO, logger="lvp.access")
+    caplog.set_level(logging.DEBUG, logger="lvp.access")  # probes that went well are logged at DEBUG
     first, second = httpx.get(f"{gateway.url}/healthz"), httpx.head(f"{gateway.url}/healthz")
     ids = [first.headers["x-request-id"], second.headers["x-request-id"]]
     assert ids[0] != ids[1] and all(len(i) == 32 for i in ids)
     assert line_of(caplog, ids[0])["method"] == "GET" and line_of(caplog, ids[1])["method"] == "HEAD"
     assert line_of(caplog, ids[0])["key"] is None and line_of(caplog, ids[0])["route"] == "/healthz"
+    assert {r.levelno for r in caplog.records if r.name == "lvp.access"} == {logging.DEBUG}
 
 
 @pytest.mark.parametrize("given", ['x" injected=1', "a" * 129, "tab\there", "ünïcode"])
