@@ -10,6 +10,7 @@ from typing import Generic, TypeVar
 
 from redis import Redis
 
+from shared.metrics import WorkerMetrics
 from shared.records import PlanRecords
 from shared.settings import Settings
 from shared.store import LocalStore
@@ -24,3 +25,5 @@ class WorkerContext(Generic[Core]):
     records: PlanRecords
     store: LocalStore
     core: Core
+    metrics: WorkerMetrics | None = None
+    """The worker's own measurements (shared.metrics); None where a test runs jobs without them."""

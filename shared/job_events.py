@@ -3,7 +3,8 @@ ended), and the worker's job metrics (shared.metrics.WorkerMetrics).
 
 Every line carries the plan's id, the job, its attempt, the worker and the request id of the request that created
 the plan (`spec.request_id`), so one grep of that id follows a plan from the gateway's access line through every
-job. shared.jobs calls `started`, `progressed` and `ended` at its transitions, and nothing else here.
+job. shared.jobs calls `started`, `progressed` and `ended` at its transitions, and `worker_lost` when a job is
+abandoned for good, and nothing else here.
 """
 
 import logging
@@ -32,7 +33,7 @@ class JobEvents:
     _started: float = field(default_factory=time.monotonic)
     _last_progress: float | None = None
 
-    def _fields(self) -> dict[str, Any]:
+    def fields(self) -> dict[str, Any]:
         return {
             "plan_id": self.spec.id,
             "job": self.job,
@@ -44,7 +45,7 @@ class JobEvents:
     def started(self, attempt: int) -> None:
         self.attempt = attempt
         self._started = self._last_progress = time.monotonic()
-        event(log, "job started", **self._fields())
+        event(log, "job started", **self.fields())
 
     def progressed(self) -> None:
         """A progress report: a planner's denoising step (lvp) or frame (stub) ended."""
@@ -56,6 +57,12 @@ class JobEvents:
     def ended(self, outcome: str, level: int = logging.INFO) -> None:
         """`outcome`: succeeded, failed, canceled, retried (a crash with retries left), superseded or skipped."""
         seconds = time.monotonic() - self._started
-        event(log, "job ended", level, **self._fields(), outcome=outcome, duration_s=round(seconds, 3))
+        event(log, "job ended", level, **self.fields(), outcome=outcome, duration_s=round(seconds, 3))
         if self.metrics is not None and outcome != "skipped":
             self.metrics.job_done(self.job, outcome, seconds, self.frames)
+
+
+def worker_lost(spec: PlanSpec, job: str, attempts: int, worker: str) -> None:
+    """The line of a job failed for good because its worker stopped heartbeating (told by another worker)."""
+    lost = JobEvents(spec, job, worker, attempt=attempts)
+    event(log, "job ended", logging.ERROR, **lost.fields(), outcome="worker-lost")

@@ -31,6 +31,8 @@ from rq.timeouts import JobTimeoutException
 
 from shared.context import WorkerContext
 from shared.errors import InsufficientStorage, JobCanceled, LVPError, Superseded
+from shared.job_events import JobEvents, worker_lost
+from shared.metrics import count
 from shared.queue import plan_job, rq_job_id
 from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
@@ -78,6 +80,8 @@ class JobContext:
         self.state = record.jobs.get(job.name) or JobState(name=job.name)
         self.fence = Fence(job.name, self.state.attempts)
         self._last_write = 0.0
+        self.events = JobEvents(record.spec, job.name, worker="")
+        """Its log lines and metrics (shared.job_events); run_job names the worker and gives its metrics."""
 
     @property
     def plan_id(self) -> str:
@@ -128,6 +132,7 @@ class JobContext:
         Superseded if a newer attempt started."""
         if self.records.status(self.plan_id) == "canceled":
             raise JobCanceled(f"plan {self.plan_id} was canceled")
+        self.events.progressed()
         fraction = min(max(fraction, 0.0), 1.0)
         tick = time.monotonic()
         if tick - self._last_write >= PROGRESS_INTERVAL_S or fraction >= 1.0:
@@ -221,11 +226,14 @@ def run_job(
         rq_ids = {rq_job_id(plan_id, j): j.name for j in record.spec.jobs}
         depends_on = [rq_ids[i] for i in rq_job.dependency_ids if i in rq_ids]
         ctx = JobContext(worker.records, worker.store, record, job, depends_on)
+    ctx.events = JobEvents(record.spec, job_name, worker=rq_job.worker_name or "", metrics=worker.metrics)
     try:
         status = _attempt(ctx, core, backend)
     except Superseded as stale:
         log.warning("%s; it stops and writes nothing more", stale.detail)
         status = "superseded"
+    if status != "skipped":
+        ctx.events.ended(status, logging.INFO if status == "succeeded" else logging.WARNING)
     result: dict[str, Any] = {"plan_id": plan_id, "job": job_name, "status": status}
     if status == "failed" and ctx.state.error is not None:
         result["problem"] = ctx.state.error.model_dump(exclude_none=True)
@@ -238,6 +246,7 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
     try:
         if not (ctx.inputs_ready() and ctx.start(backend)):
             return "skipped"
+        ctx.events.started(ctx.fence.attempt)
         core(ctx)
         ctx.succeed()
         return "succeeded"
@@ -251,6 +260,7 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
         return "failed"
     except JobTimeoutException:
         limit = get_current_job().timeout  # type: ignore[union-attr]  # run_job runs only inside an RQ job
+        count(ctx.records.redis, "lvp_job_time_limit", queue=ctx.job.queue)
         ctx.end(
             "failed",
             Problem(
@@ -267,7 +277,9 @@ def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str |
         rq_job = get_current_job()
         if rq_job is not None and (rq_job.retries_left or 0) > 0:
             ctx.records.set_job(ctx.plan_id, ctx.state.model_copy(update={"status": "queued"}), fence=ctx.fence)
+            ctx.events.ended("retried", logging.ERROR)
         else:
+            ctx.events.ended("failed", logging.ERROR)
             ctx.end(
                 "failed",
                 Problem(
@@ -295,7 +307,10 @@ def on_job_failure(worker: WorkerContext[object], job: Job) -> None:
     state = record.jobs[job_name]
     if (job.retries_left or 0) > 0:
         records.set_job(plan_id, state.model_copy(update={"status": "queued"}))
+        count(worker.redis, "lvp_job_retries", queue=job.origin)
         return
+    count(worker.redis, "lvp_job_worker_lost", queue=job.origin)
+    worker_lost(record.spec, job_name, state.attempts, job.worker_name or "")
     problem = Problem(
         type="/problems/worker-lost",
         title="Worker lost",

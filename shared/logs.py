@@ -5,21 +5,21 @@ Structured lines (a request, a job transition) are records whose `extra` holds F
 items beside `ts`, `level`, `logger` and `msg`; text appends them as `key=value`. `event(log, "request", ...)`
 writes one.
 
-MediaPipe's LiteRT runtime prints INFO lines and an alignment warning to file descriptor 2 from native code each
-time a hand landmarker is created, in TensorFlow Lite's minimal-logger format (`INFO: ...`, `WARNING: ...`), which
-no Python handler sees and no environment variable silences (GLOG_minloglevel and TF_CPP_MIN_LOG_LEVEL were tried:
-this build's logger ignores them). `native_noise_dropped()` runs such a block with descriptor 2 captured and writes
-back every line but those, unless the root logger is at DEBUG (`LVP_LOG_LEVEL=debug`).
+MediaPipe prints start-up and first-inference noise to file descriptor 2 from native code, which no Python handler
+sees and no environment variable silences in this build (GLOG_minloglevel and TF_CPP_MIN_LOG_LEVEL were tried):
+TensorFlow Lite's minimal logger (`INFO: Created TensorFlow Lite XNNPACK delegate`, `WARNING: ... unaligned
+buffer`) each time a landmarker is created, and glog-format warnings (`W0000 00:00:... inference_runner_litert.cc
+...`) on its first frames. `drop_native_noise()` puts a pipe in place of descriptor 2 and a thread that passes on
+every line but those (NATIVE_NOISE), as they come; the workers call it at start unless `LVP_LOG_LEVEL=debug`.
 """
 
+import atexit
 import json
 import logging
 import os
 import re
 import sys
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
+import threading
 from datetime import UTC, datetime
 from typing import Any, Literal
 
@@ -29,8 +29,10 @@ FIELDS = "lvp_fields"
 LogFormat = Literal["text", "json"]
 LogLevel = Literal["debug", "info", "warning", "error"]
 
-NATIVE_NOISE = re.compile(rb"^(INFO|WARNING): ")
-"""TensorFlow Lite's minimal logger; its errors (`ERROR: `) are kept."""
+NATIVE_NOISE = re.compile(
+    rb"^(INFO|WARNING): "  # TensorFlow Lite's minimal logger; its errors (`ERROR: `) pass
+    rb"|^[IW]\d{4} \d\d:\d\d:\d+\.\d+ +\d+ [\w.]+:\d+\] "  # glog/absl INFO and WARNING; E and F pass
+)
 
 
 def event(log: logging.Logger, message: str, level: int = logging.INFO, **fields: Any) -> None:
@@ -80,22 +82,27 @@ def configure(log_format: LogFormat, level: LogLevel) -> None:
     root.setLevel(level.upper())
 
 
-@contextmanager
-def native_noise_dropped() -> Iterator[None]:
-    """Run the block with file descriptor 2 captured, then write back what it printed but NATIVE_NOISE lines
-    (other threads' lines included: they are only delayed)."""
-    if logging.getLogger().isEnabledFor(logging.DEBUG):
-        yield
-        return
+def drop_native_noise() -> None:
+    """From now on, pass what this process writes to descriptor 2 through a filter that drops NATIVE_NOISE lines.
+    At exit, whatever is still in the pipe is passed on before the process ends."""
     sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield
-        finally:
-            sys.stderr.flush()
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            os.write(2, b"".join(line for line in sink if not NATIVE_NOISE.match(line)))
+    original = os.dup(2)
+    read_end, write_end = os.pipe()
+    os.dup2(write_end, 2)
+    os.close(write_end)
+
+    def forward() -> None:
+        with os.fdopen(read_end, "rb") as lines:
+            for line in lines:
+                if not NATIVE_NOISE.match(line):
+                    os.write(original, line)
+
+    thread = threading.Thread(target=forward, name="lvp-stderr-filter", daemon=True)
+    thread.start()
+
+    def drain() -> None:
+        sys.stderr.flush()
+        os.dup2(original, 2)  # closes the pipe's last write end: the thread reads to its end and stops
+        thread.join(5)
+
+    atexit.register(drain)

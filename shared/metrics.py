@@ -17,6 +17,7 @@ Both answer only `Authorization: Bearer <LVP_METRICS_KEY>` when that is set.
 import hmac
 import json
 import logging
+import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import suppress
@@ -107,6 +108,11 @@ class WorkerMetrics:
             buckets=(0.01, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30),
             registry=self.registry,
         )
+
+    def watch_gpu(self) -> None:
+        """Report the GPU when this process loaded torch (the lvp planner: shared never imports it itself)."""
+        if (torch := sys.modules.get("torch")) is not None:
+            self.registry.register(GpuCollector(torch.cuda))
 
     def job_done(self, job_name: str, outcome: str, seconds: float, frames: int | None = None) -> None:
         kind = job_kind(job_name)

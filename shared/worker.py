@@ -46,6 +46,9 @@ from rq.worker import WorkerStatus
 
 from shared.context import WorkerContext
 from shared.jobs import on_job_failure
+from shared.logs import configure, drop_native_noise
+from shared.metrics import WorkerMetrics
+from shared.metrics import serve as serve_metrics
 from shared.queue import connect, queue
 from shared.records import PlanRecords
 from shared.settings import Settings, get_settings
@@ -149,7 +152,9 @@ def _reap_forever(worker: HeartbeatWorker, interval_s: float) -> None:
         time.sleep(interval_s)
 
 
-def worker_context(settings: Settings, setup: Callable[[Settings], Core]) -> WorkerContext[Core]:
+def worker_context(
+    settings: Settings, setup: Callable[[Settings], Core], metrics: WorkerMetrics | None = None
+) -> WorkerContext[Core]:
     """Everything a worker's jobs share, built once: Redis, the records on it, the store, the service's core."""
     redis = connect(settings)
     return WorkerContext(
@@ -158,13 +163,22 @@ def worker_context(settings: Settings, setup: Callable[[Settings], Core]) -> Wor
         records=PlanRecords(redis),
         store=open_store(settings.store),
         core=setup(settings),
+        metrics=metrics,
     )
 
 
 def run_worker(queue_name: str, setup: Callable[[Settings], object]) -> None:
-    """A worker process's entry point: build its context from the settings, then serve `queue_name`."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    context = worker_context(get_settings(), setup)
+    """A worker process's entry point: build its context from the settings, then serve `queue_name` (and its
+    metrics on LVP_METRICS_PORT, when set)."""
+    settings = get_settings()
+    configure(settings.log_format, settings.log_level)
+    if settings.log_level != "debug":
+        drop_native_noise()
+    metrics = WorkerMetrics(queue_name)
+    context = worker_context(settings, setup, metrics)
+    metrics.watch_gpu()
+    if settings.metrics_port:
+        serve_metrics(metrics.registry, settings.metrics_host, settings.metrics_port, settings.metrics_key)
     worker = HeartbeatWorker([queue(queue_name, context.redis)], context)
     threading.Thread(target=_reap_forever, args=(worker, context.settings.heartbeat_ttl_s / 3), daemon=True).start()
     worker.work(with_scheduler=False, logging_level="WARNING")

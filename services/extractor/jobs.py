@@ -40,6 +40,7 @@ def _extract(ctx: JobContext, extractor: Extractor) -> None:
     depth = store.get(spec.id, DEPTH) if store.exists(spec.id, DEPTH) else None
     source = spec.intrinsics_source if spec.intrinsics is not None else None
     doc = extractor.extract(video, spec.intrinsics, source, depth, spec.options.hand, on_progress=ctx.progress)
+    ctx.events.frames = len(doc.frames)
     ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
     assert doc.quality is not None
     # The job's state carries the quality into the status document once the job succeeds.
@@ -78,5 +79,6 @@ def _extract_candidate(ctx: JobContext, extractor: Extractor) -> None:
         problem = problem_for(error, f"/v1/plans/{spec.id}/artifacts/{folder}/{VIDEO}")
         ctx.put(f"{folder}/{PROBLEM}", problem.model_dump_json(exclude_none=True).encode())
         return
+    ctx.events.frames = len(doc.frames)
     ctx.put(f"{folder}/{TRAJECTORY}", doc.model_dump_json(by_alias=True).encode())
     ctx.progress(1.0)

@@ -19,7 +19,6 @@ import numpy as np
 from mediapipe.tasks.python import vision
 from mediapipe.tasks.python.core.base_options import BaseOptions
 
-from shared.logs import native_noise_dropped
 from shared.schemas.common import HandSide
 
 NUM_KEYPOINTS = 21
@@ -93,8 +92,7 @@ class HandKeypointDetector:
                 min_hand_presence_confidence=MIN_SCORE,
                 min_tracking_confidence=MIN_SCORE,
             )
-            with native_noise_dropped():  # LiteRT's start-up INFO lines (shared.logs)
-                self._landmarkers[num_hands] = vision.HandLandmarker.create_from_options(options)
+            self._landmarkers[num_hands] = vision.HandLandmarker.create_from_options(options)
         return self._landmarkers[num_hands]
 
     def warm_up(self) -> None:
