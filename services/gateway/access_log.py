@@ -30,8 +30,8 @@ UNMATCHED = "unmatched"
 """The route label of a request no route matched (a 404): paths of unknown routes would make one series each."""
 KEY_DIGEST_CHARS = 12
 PROBES = {"/healthz", "/readyz", "/metrics"}
-"""Routes that supervisors, health checks and Prometheus poll every few seconds: their answers that went well are
-logged at DEBUG, lest they drown the plans' lines."""
+"""Routes that supervisors, health checks and Prometheus poll every few seconds: logged at DEBUG, lest they drown
+the plans' lines (a stack that is starting answers /readyz 503 for a minute)."""
 
 
 def new_request_id() -> str:
@@ -107,11 +107,10 @@ class AccessLog:
             route = route_template(scope) if valid else UNMATCHED
             method = "HEAD" if scope.get(HEAD_KEY) else scope["method"]
             self.metrics.observe(method, route, status, seconds)
-            quiet = route in PROBES and status < 400
             event(
                 log,
                 "request",
-                logging.DEBUG if quiet else logging.INFO,
+                logging.DEBUG if route in PROBES else logging.INFO,
                 method=method,
                 route=route,
                 status=status,

@@ -50,7 +50,7 @@ def test_a_request_id_is_returned_logged_and_stored_with_the_plan(
 
 
 def test_a_request_without_an_id_gets_a_new_one_each_time(gateway: Gateway, caplog: pytest.LogCaptureFixture) -> None:
-    caplog.set_level(logging.DEBUG, logger="lvp.access")  # probes that went well are logged at DEBUG
+    caplog.set_level(logging.DEBUG, logger="lvp.access")  # probes are logged at DEBUG
     first, second = httpx.get(f"{gateway.url}/healthz"), httpx.head(f"{gateway.url}/healthz")
     ids = [first.headers["x-request-id"], second.headers["x-request-id"]]
     assert ids[0] != ids[1] and all(len(i) == 32 for i in ids)
