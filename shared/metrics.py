@@ -17,6 +17,7 @@ Both answer only `Authorization: Bearer <LVP_METRICS_KEY>` when that is set.
 import hmac
 import json
 import logging
+import re
 import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -72,9 +73,14 @@ class RedisCounters(Collector):
 
 
 def job_kind(job_name: str) -> str:
-    """The stage kind of a job, its name without stage and candidate numbers: planner-2 -> planner,
-    extractor-1-3 -> extractor, replay -> replay."""
-    return job_name.split("-", 1)[0]
+    """The stage kind of a job, a bounded label: its name up to the first `-` or `/` (planner-2 -> planner,
+    extractor-1-3 -> extractor, replay -> replay, export-mcap -> export, executions/2/commands.json ->
+    executions)."""
+    return re.split(r"[-/]", job_name, maxsplit=1)[0]
+
+
+IK_KINDS = {"executor", "executions"}
+"""Jobs that run the executor's alignment and IK: a plan's (or candidate's) and a re-planned execution."""
 
 
 class WorkerMetrics:
@@ -121,7 +127,7 @@ class WorkerMetrics:
             return
         if kind == "extractor" and frames and seconds > 0:
             self.extraction_fps.observe(frames / seconds)
-        elif kind == "executor":
+        elif kind in IK_KINDS:
             self.ik_seconds.observe(seconds)
 
 

@@ -6,7 +6,7 @@ import torch
 from prometheus_client.parser import text_string_to_metric_families
 
 from cli.stack import free_port
-from shared.metrics import GpuCollector, WorkerMetrics, serve
+from shared.metrics import GpuCollector, WorkerMetrics, job_kind, serve
 
 
 def test_a_worker_serves_its_job_metrics_behind_the_key() -> None:
@@ -52,3 +52,24 @@ def test_gpu_metrics_only_with_cuda() -> None:
         assert {"lvp_gpu_memory_allocated_bytes", "lvp_gpu_memory_total_bytes"} <= families
     else:  # the CPU build of the test environment
         assert families == set()
+
+
+def test_job_kinds_are_a_bounded_label() -> None:
+    names = [
+        "planner-3",
+        "extractor-1-4",
+        "executor-2-1",
+        "select-2",
+        "replay",
+        "export-mcap",
+        "executions/7/commands.json",
+    ]
+    assert [job_kind(name) for name in names] == [
+        "planner",
+        "extractor",
+        "executor",
+        "select",
+        "replay",
+        "export",
+        "executions",
+    ]
