@@ -4,7 +4,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from shared.logs import LogFormat, LogLevel
@@ -96,6 +96,12 @@ class Settings(BaseSettings):
     )
     metrics_port: int = Field(0, ge=0, le=65535, description="Port of a worker's own /metrics (job metrics); 0: none.")
     metrics_host: str = Field("127.0.0.1", description="Bind address of a worker's /metrics.")
+
+    @field_validator("log_format", "log_level", mode="before")
+    @classmethod
+    def _lower(cls, value: object) -> object:
+        """LVP_LOG_LEVEL=INFO reads as info."""
+        return value.lower() if isinstance(value, str) else value
 
     def keys(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]
