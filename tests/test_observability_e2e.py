@@ -10,10 +10,9 @@ from pathlib import Path
 
 import httpx
 import pytest
-from redis import Redis
 
 from cli.stack import Stack, free_port
-from tests.conftest import API_KEY, other_db
+from tests.conftest import API_KEY
 from tests.gateway.test_admission import AUTH
 from tests.gateway.test_metrics import scrape, value
 from tests.images import scene
@@ -44,13 +43,12 @@ def _free(port: int) -> bool:
 
 
 @pytest.fixture(scope="module")
-def observed(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, Path, int]]:
-    url = other_db(other_db(redis_url))  # beside the session stack's database
-    Redis.from_url(url).flushdb()
+def observed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, Path, int]]:
+    """A stack of its own, on an embedded Redis (LVP_REDIS_URL empty), so no other test's database is touched."""
     folder = tmp_path_factory.mktemp("observed")
     metrics_port = free_ports(2)
     env = {
-        "LVP_REDIS_URL": url,
+        "LVP_REDIS_URL": "",
         "LVP_STORE": str(folder / "store"),
         "LVP_API_KEYS": API_KEY,
         "LVP_LOG_FORMAT": "json",
