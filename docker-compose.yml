@@ -8,6 +8,9 @@
 # BASE_IMAGE (default python:3.11-slim) and REDIS_IMAGE (default redis:7) select the images everything starts from.
 # LVP_STORE (default: the shared artifacts volume) may name a bucket, s3://BUCKET/PREFIX, at LVP_S3_ENDPOINT_URL
 # (default: the s3 profile's radosgw) with the AWS_ credentials (default: the keys that radosgw is given).
+# Metrics: the gateway's /metrics (port 8000) tells requests, plans, queues and workers; each worker serves its own
+# job metrics on LVP_METRICS_PORT (planner 9101, extractor 9102, executor 9103): scrape all four. LVP_METRICS_KEY,
+# LVP_LOG_FORMAT and LVP_LOG_LEVEL come from the caller's environment.
 
 x-build: &build
   context: .
@@ -26,6 +29,10 @@ x-service: &service
     LVP_STORE: ${LVP_STORE:-/var/lib/lvp/artifacts}
     LVP_S3_ENDPOINT_URL: ${LVP_S3_ENDPOINT_URL:-http://s3:7480}
     AWS_DEFAULT_REGION: us-east-1
+    LVP_LOG_FORMAT: ${LVP_LOG_FORMAT:-text}
+    LVP_LOG_LEVEL: ${LVP_LOG_LEVEL:-info}
+    LVP_METRICS_KEY: ${LVP_METRICS_KEY:-}
+    LVP_METRICS_HOST: 0.0.0.0
   volumes:
     - artifacts:/var/lib/lvp/artifacts
   depends_on:
@@ -89,6 +96,7 @@ services:
     environment:
       <<: *environment
       LVP_PLANNER_BACKEND: stub
+      LVP_METRICS_PORT: 9101
 
   extractor:
     <<: *service
@@ -99,6 +107,7 @@ services:
     environment:
       <<: *environment
       LVP_HAND_MODEL: /models/hand_landmarker.task
+      LVP_METRICS_PORT: 9102
 
   executor:
     <<: *service
@@ -106,6 +115,9 @@ services:
       <<: *build
       target: executor
     command: ["python", "-m", "services.executor.worker"]
+    environment:
+      <<: *environment
+      LVP_METRICS_PORT: 9103
 
   planner-gpu:
     <<: *service
@@ -118,6 +130,7 @@ services:
       <<: *environment
       LVP_PLANNER_BACKEND: lvp
       LVP_MODEL_DIR: /models/lvp
+      LVP_METRICS_PORT: 9101
     volumes:
       - artifacts:/var/lib/lvp/artifacts
       - ${LVP_MODEL_DIR:-./models}:/models/lvp:ro
