@@ -79,6 +79,14 @@ services:
       target: executor
     command: ["python", "-m", "services.executor.worker"]
 
+  # Sends the plans' webhooks (the gateway's image: it loads nothing but the shared package).
+  webhooks:
+    <<: *service
+    build:
+      <<: *build
+      target: gateway
+    command: ["python", "-m", "services.gateway.webhook_worker"]
+
   planner-gpu:
     <<: *service
     profiles: ["gpu"]

@@ -30,6 +30,7 @@ SERVICES = {
     "planner": "services.planner.worker",
     "extractor": "services.extractor.worker",
     "executor": "services.executor.worker",
+    "webhooks": "services.gateway.webhook_worker",
 }
 REDIS = "redis"
 SUPERVISE_INTERVAL_S = 0.2

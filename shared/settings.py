@@ -85,6 +85,20 @@ class Settings(BaseSettings):
     redis_pool_size: int = Field(
         64, ge=1, description="Redis connections per gateway client pool; more concurrent requests wait for one."
     )
+    webhook_allow_private: bool = Field(
+        False,
+        description="Accept webhook URLs that resolve to loopback, link-local, private or other non-public "
+        "addresses (tests, a receiver on the same host).",
+    )
+    webhook_backoff_s: int = Field(
+        30, ge=1, description="Wait before the first retry of a failed webhook delivery; it doubles each retry, s."
+    )
+    webhook_retry_window_s: int = Field(
+        86400, ge=1, description="A failed webhook delivery is retried until this long after its first attempt, s."
+    )
+    webhook_timeout_s: float = Field(
+        10, gt=0, description="Connect and read time limit of one webhook delivery attempt, seconds."
+    )
 
     def keys(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]

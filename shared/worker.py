@@ -31,6 +31,7 @@ from rq.timeouts import TimerDeathPenalty
 from rq.worker import WorkerStatus
 
 from shared.queue import connect, queue
+from shared.scheduler import SchedulerThread
 from shared.settings import get_settings
 
 log = logging.getLogger("lvp.worker")
@@ -99,7 +100,9 @@ def _reap_forever(worker: HeartbeatWorker, interval_s: float) -> None:
         time.sleep(interval_s)
 
 
-def run_worker(queue_name: str, setup: Callable[[], None]) -> None:
+def run_worker(queue_name: str, setup: Callable[[], None], with_scheduler: bool = False) -> None:
+    """Serve `queue_name`; `with_scheduler`: also run RQ's scheduler, which enqueues the jobs retried after an
+    interval once it is over (shared.scheduler)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = get_settings()
     setup()
@@ -108,4 +111,11 @@ def run_worker(queue_name: str, setup: Callable[[], None]) -> None:
     HeartbeatWorker.heartbeat_ttl_s = settings.heartbeat_ttl_s
     worker = HeartbeatWorker(queues, connection=redis, serializer=queues[0].serializer)
     threading.Thread(target=_reap_forever, args=(worker, settings.heartbeat_ttl_s / 3), daemon=True).start()
-    worker.work(with_scheduler=False, logging_level="WARNING")
+    scheduler = SchedulerThread(queues) if with_scheduler else None
+    if scheduler is not None:
+        scheduler.start()
+    try:
+        worker.work(with_scheduler=False, logging_level="WARNING")
+    finally:
+        if scheduler is not None:
+            scheduler.stop()

@@ -20,9 +20,9 @@ from services.gateway.executor_answers import ANSWER_TIMEOUT_S
 from services.gateway.head import HeadAsGet
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
-from services.gateway.routes import executions, exports, extractions, health, plans, viewer
+from services.gateway.routes import executions, exports, extractions, health, plans, viewer, webhooks
 from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
-from services.gateway.views import plan_json
+from shared.plan_view import plan_json
 from shared.records import PlanRecords
 from shared.retention import sweep
 from shared.settings import Settings, get_settings
@@ -74,6 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(executions.router)
     app.include_router(exports.router)
     app.include_router(viewer.router)
+    app.include_router(webhooks.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 

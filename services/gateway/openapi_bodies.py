@@ -27,6 +27,19 @@ _OPTION_FIELDS = {
         "description": "Candidates per stage (best-of-N), each scored; the best continues the plan.",
     },
 }
+_WEBHOOK_FIELDS = {
+    "webhook": {
+        "type": "string",
+        "maxLength": 2048,
+        "description": "http(s) URL that receives the status document, signed (Standard Webhooks), at each event "
+        "of webhook_events; public addresses only unless LVP_WEBHOOK_ALLOW_PRIVATE=true.",
+    },
+    "webhook_events": {
+        "type": "string",
+        "default": "completed",
+        "description": "Comma-separated, of start, stage, completed.",
+    },
+}
 _DEPTH = {
     "type": "string",
     "format": "binary",
@@ -60,6 +73,7 @@ PLAN_REQUEST_BODY = _body(
         },
         "depth": _DEPTH,
         **_OPTION_FIELDS,
+        **_WEBHOOK_FIELDS,
     },
     **{"application/json": {"schema": {"$ref": "#/components/schemas/PlanRequest"}}},
 )
@@ -74,5 +88,6 @@ EXTRACTION_REQUEST_BODY = _body(
         },
         "depth": _DEPTH,
         **{k: _OPTION_FIELDS[k] for k in ("robot", "intrinsics", "calibration", "hand", "table_height")},
+        **_WEBHOOK_FIELDS,
     },
 )

@@ -16,7 +16,9 @@ from services.gateway.body_limit import BodyTooLarge
 from services.gateway.images import MAX_IMAGE_BYTES, check_size
 from services.gateway.videos import MAX_VIDEO_BYTES
 from shared.errors import BadRequest, InvalidInput, PayloadTooLarge, UnsupportedMedia
-from shared.schemas.plan import ExtractionForm, PlanForm, PlanOptions, PlanRequest
+from shared.schemas.plan import WEBHOOK_FIELDS, ExtractionForm, PlanForm, PlanOptions, PlanRequest, Webhook
+from shared.settings import Settings
+from shared.webhook_targets import UnsafeWebhookTarget, resolve
 
 JSON_FIELDS = ("intrinsics", "calibration")
 DATA_URI = re.compile(r"^data:image/(png|jpeg|jpg|webp);base64,", re.IGNORECASE)
@@ -46,6 +48,7 @@ class Submission:
     instructions: list[str]
     options: PlanOptions
     depth: bytes | None = None
+    webhook: Webhook | None = None
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,7 @@ class ExtractionSubmission:
     video: bytes
     options: PlanOptions
     depth: bytes | None = None
+    webhook: Webhook | None = None
 
 
 def field_errors(exc: ValidationError) -> FieldErrors:
@@ -79,7 +83,13 @@ async def read_plan_submission(request: Request) -> Submission:
             {"instruction": form.getlist("instruction"), **_text_fields(form, skip=("image", "depth", "instruction"))},
         )
         assert image is not None
-        return Submission(image=image, instructions=parsed.instruction, options=_checked(parsed.options()), depth=depth)
+        return Submission(
+            image=image,
+            instructions=parsed.instruction,
+            options=_checked(parsed.options()),
+            depth=depth,
+            webhook=parsed.webhook_target(),
+        )
     if media == "application/json":
         return await _from_json(request)
     raise UnsupportedMedia(f"send multipart/form-data or application/json, not {media or 'no content type'}")
@@ -94,7 +104,23 @@ async def read_extraction_submission(request: Request) -> ExtractionSubmission:
     depth = await _file(form, "depth", MAX_DEPTH_BYTES, required=False)
     parsed = _validate(ExtractionForm, _text_fields(form, skip=("video", "depth")))
     assert video is not None
-    return ExtractionSubmission(video=video, options=_checked(PlanOptions(**parsed.model_dump())), depth=depth)
+    return ExtractionSubmission(
+        video=video,
+        options=_checked(PlanOptions(**parsed.model_dump(exclude=WEBHOOK_FIELDS))),
+        depth=depth,
+        webhook=parsed.webhook_target(),
+    )
+
+
+def check_webhook(webhook: Webhook | None, settings: Settings) -> None:
+    """Refuse a webhook whose host does not resolve, or resolves to an address the service does not send to.
+    Blocking (a name lookup): run it in the thread pool."""
+    if webhook is None:
+        return
+    try:
+        resolve(webhook.url, settings.webhook_allow_private)
+    except UnsafeWebhookTarget as exc:
+        raise FieldErrors([{"field": "webhook", "message": exc.detail}]) from None
 
 
 async def _form(request: Request) -> FormData:
@@ -201,7 +227,10 @@ async def _from_json(request: Request) -> Submission:
         raise BadRequest(f"body is not valid JSON ({exc})") from None
     parsed = _validate(PlanRequest, payload)
     return Submission(
-        image=_decode_data_uri(parsed.image), instructions=parsed.instructions(), options=_checked(parsed.options())
+        image=_decode_data_uri(parsed.image),
+        instructions=parsed.instructions(),
+        options=_checked(parsed.options()),
+        webhook=parsed.webhook_target(),
     )
 
 

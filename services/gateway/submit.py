@@ -8,8 +8,8 @@ from fastapi.concurrency import run_in_threadpool
 from redis import Redis
 
 from services.gateway import idempotency
-from services.gateway.views import plan_view
 from shared.errors import InsufficientStorage, Overloaded
+from shared.plan_view import plan_view
 from shared.queue import cancel_chain, enqueue_chain
 from shared.records import PlanRecord, PlanRecords
 from shared.schemas.plan import Plan, PlanSpec

@@ -5,7 +5,7 @@ import unicodedata
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BeforeValidator, Field, field_validator
+from pydantic import AfterValidator, BeforeValidator, Field, field_validator, model_validator
 
 from shared.schemas.common import (
     Calibration,
@@ -20,6 +20,7 @@ from shared.schemas.common import (
     not_bool,
 )
 from shared.schemas.stage import CandidateScore
+from shared.webhook_targets import MAX_URL_CHARS, check_syntax
 
 Status = Literal["queued", "running", "succeeded", "failed", "canceled"]
 Phase = Literal["queued", "planning", "extracting", "executing", "done"]
@@ -41,6 +42,56 @@ def _plain_text(value: str) -> str:
 
 
 Instruction = Annotated[str, Field(min_length=1, max_length=MAX_INSTRUCTION_CHARS), AfterValidator(_plain_text)]
+WebhookEvent = Literal["start", "stage", "completed"]
+WEBHOOK_FIELDS = {"webhook", "webhook_events"}
+
+
+def _webhook_url(value: str) -> str:
+    check_syntax(value)
+    return value
+
+
+def _event_list(value: object) -> object:
+    """A form field gives the events as one comma-separated text."""
+    return [part.strip() for part in value.split(",")] if isinstance(value, str) else value
+
+
+class Webhook(Contract):
+    """Where a plan's events are sent, signed (see README, Webhooks), and which of them."""
+
+    url: str
+    events: list[WebhookEvent]
+
+
+class WebhookSecret(Contract):
+    """`GET /v1/webhook-secret`: the key that signs the caller's webhooks."""
+
+    secret: str = Field(description="whsec_ + base64 of the HMAC-SHA256 key (Standard Webhooks).")
+
+
+class WebhookFields(Contract):
+    """The webhook fields of `POST /v1/plans` and `POST /v1/extractions`."""
+
+    webhook: Annotated[str, Field(max_length=MAX_URL_CHARS), AfterValidator(_webhook_url)] | None = Field(
+        None, description="http(s) URL that receives the plan's status document, signed, at each chosen event."
+    )
+    webhook_events: Annotated[list[WebhookEvent], BeforeValidator(_event_list), Field(min_length=1)] = Field(
+        default=["completed"],
+        description="Events sent to `webhook`: start (the first job starts), stage (a planner stage, the "
+        "extraction or the execution ends), completed (succeeded, failed or canceled). A form field takes "
+        "them comma-separated.",
+    )
+
+    @model_validator(mode="after")
+    def _events_need_a_webhook(self) -> "WebhookFields":
+        if "webhook_events" in self.model_fields_set and self.webhook is None:
+            raise ValueError("webhook_events needs a webhook URL")
+        return self
+
+    def webhook_target(self) -> Webhook | None:
+        if self.webhook is None:
+            return None
+        return Webhook(url=self.webhook, events=list(dict.fromkeys(self.webhook_events)))
 
 
 class PlanOptions(Contract):
@@ -78,16 +129,16 @@ class PlanOptions(Contract):
         return value
 
 
-class PlanForm(PlanOptions):
+class PlanForm(PlanOptions, WebhookFields):
     """`POST /v1/plans` as multipart/form-data, less the image file: `instruction` repeated once per stage."""
 
     instruction: Annotated[list[Instruction], Field(min_length=1, max_length=MAX_STAGES)]
 
     def options(self) -> PlanOptions:
-        return PlanOptions.model_validate(self.model_dump(exclude={"instruction"}))
+        return PlanOptions.model_validate(self.model_dump(exclude={"instruction", *WEBHOOK_FIELDS}))
 
 
-class ExtractionForm(Contract):
+class ExtractionForm(WebhookFields):
     """`POST /v1/extractions` as multipart/form-data, less the video and depth files."""
 
     robot: Robot = "franka_panda"
@@ -97,7 +148,7 @@ class ExtractionForm(Contract):
     table_height: Finite | None = None
 
 
-class PlanRequest(PlanOptions):
+class PlanRequest(PlanOptions, WebhookFields):
     """`POST /v1/plans` as application/json: the image as a base64 data URI, one instruction per stage."""
 
     image: str = Field(description="data:image/png;base64,... (PNG, JPEG or WebP)")
@@ -107,7 +158,7 @@ class PlanRequest(PlanOptions):
         return [self.instruction] if isinstance(self.instruction, str) else list(self.instruction)
 
     def options(self) -> PlanOptions:
-        return PlanOptions.model_validate(self.model_dump(exclude={"image", "instruction"}))
+        return PlanOptions.model_validate(self.model_dump(exclude={"image", "instruction", *WEBHOOK_FIELDS}))
 
 
 class JobRef(Contract):
@@ -139,6 +190,7 @@ class PlanSpec(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Intrinsics of the planner frame (832x480), pixels.")
     intrinsics_source: Literal["request", "default"] = "default"
     jobs: list[JobRef]
+    webhook: Webhook | None = None
 
 
 class ExtractionQuality(Contract):

@@ -10,7 +10,7 @@ from services.gateway.idempotency import fingerprint
 from services.gateway.images import depth_png
 from services.gateway.openapi_bodies import EXTRACTION_REQUEST_BODY
 from services.gateway.routes.resources import problems, read_routes
-from services.gateway.submissions import read_extraction_submission
+from services.gateway.submissions import check_webhook, read_extraction_submission
 from services.gateway.submit import accept
 from services.gateway.videos import check_video
 from shared.geometry import default_intrinsics
@@ -42,6 +42,7 @@ async def create_extraction(
     """Submit a video (MP4/MOV): answers 202; poll the Location for its trajectory and commands."""
     await run_in_threadpool(admit, redis, settings, caller.owner)
     submission = await read_extraction_submission(request)
+    await run_in_threadpool(check_webhook, submission.webhook, settings)
     video = await run_in_threadpool(check_video, submission.video)
     inputs = {"video.mp4": video.data}
     if submission.depth is not None:
@@ -59,9 +60,11 @@ async def create_extraction(
             intrinsics=options.intrinsics or Intrinsics(**default_intrinsics(video.width, video.height)),
             intrinsics_source="request" if options.intrinsics else "default",
             jobs=extraction_chain(options.robot),
+            webhook=submission.webhook,
         )
 
-    key = fingerprint(submission.video, submission.depth or b"", options.model_dump_json())
+    hook = submission.webhook.model_dump_json() if submission.webhook else ""
+    key = fingerprint(submission.video, submission.depth or b"", options.model_dump_json(), hook)
     return await accept(request, response, key, build, inputs, settings, records, store, redis, caller.owner)
 
 

@@ -13,11 +13,11 @@ from services.gateway.idempotency import fingerprint
 from services.gateway.images import depth_png, to_planner_frame
 from services.gateway.openapi_bodies import PLAN_REQUEST_BODY
 from services.gateway.routes.resources import ERRORS, problems, read_routes
-from services.gateway.submissions import FieldErrors, read_plan_submission
+from services.gateway.submissions import FieldErrors, check_webhook, read_plan_submission
 from services.gateway.submit import accept
-from services.gateway.views import plan_view
 from shared.geometry import default_intrinsics
 from shared.ids import new_id
+from shared.plan_view import plan_view
 from shared.queue import plan_chain
 from shared.records import now
 from shared.schemas.common import ImageTransform, Intrinsics
@@ -47,6 +47,7 @@ async def create_plan(
     With an `Idempotency-Key` header, a retry of the same request returns the same plan."""
     await run_in_threadpool(admit, redis, settings, caller.owner)
     submission = await read_plan_submission(request)
+    await run_in_threadpool(check_webhook, submission.webhook, settings)
     frame, transform = await run_in_threadpool(to_planner_frame, submission.image)
     inputs = {"input.png": frame}
     if submission.depth is not None:
@@ -67,9 +68,13 @@ async def create_plan(
             intrinsics=intrinsics,
             intrinsics_source="request" if options.intrinsics else "default",
             jobs=plan_chain(len(submission.instructions), options.robot, options.samples),
+            webhook=submission.webhook,
         )
 
-    key = fingerprint(submission.image, submission.depth or b"", *submission.instructions, options.model_dump_json())
+    hook = submission.webhook.model_dump_json() if submission.webhook else ""
+    key = fingerprint(
+        submission.image, submission.depth or b"", *submission.instructions, options.model_dump_json(), hook
+    )
     return await accept(request, response, key, build, inputs, settings, records, store, redis, caller.owner)
 
 

@@ -7,14 +7,15 @@ from fastapi.responses import FileResponse, StreamingResponse
 
 from services.gateway import events
 from services.gateway.artifact_response import ArtifactResponse
-from services.gateway.deps import RecordsDep, RedisDep, StoreDep, load_record
-from services.gateway.views import plan_view
+from services.gateway.deps import RecordsDep, RedisDep, SettingsDep, StoreDep, load_record
 from shared.errors import Conflict, NotFound
+from shared.plan_view import plan_view
 from shared.queue import cancel_chain
 from shared.records import PlanRecord
 from shared.schemas.common import Problem
 from shared.schemas.plan import TERMINAL, Plan
 from shared.store import LocalStore, check_name, content_type
+from shared.webhooks import notify
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}} for code in (401, 404, 422)
@@ -68,6 +69,7 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         records: RecordsDep,
         redis: RedisDep,
         store: StoreDep,
+        settings: SettingsDep,
     ) -> Plan:
         """Cancel: queued jobs never start; a running job stops at its next frame or step."""
         if record.finished:
@@ -77,8 +79,10 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
         # this very write, once no job of the plan is running). Under the plan's lock, like every move to a terminal
         # status, so that no job's write is halfway when the plan ends.
         with store.lock(record.spec.id):
-            records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
+            before = records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
         cancel_chain(redis, record.spec)
+        if before not in TERMINAL:  # else a job ended the plan first, and sent its event
+            notify(redis, settings, record.spec, "completed")
         updated = records.get(record.spec.id)
         assert updated is not None
         return plan_view(updated)
