@@ -89,41 +89,57 @@ def _stage_ended(record: PlanRecord, job: JobRef) -> str | None:
     return stage if all(record.jobs[name].status == "succeeded" for name in names) else None
 
 
-def notify(redis: Redis, settings: Settings, spec: PlanSpec, event: WebhookEvent, job: JobRef | None = None) -> None:
-    """Enqueue the plan's `event` webhook if it has one for that event: `start`, `completed`, or `stage` after
-    `job` succeeded (sent once all of its stage's jobs have). Never raises for Redis trouble: a lost webhook must
-    not fail the job that made the transition."""
-    if spec.webhook is None or event not in spec.webhook.events:
+def notify(redis: Redis, settings: Settings, spec: PlanSpec, job: JobRef | None = None, started: bool = False) -> None:
+    """Enqueue the webhook events of a transition of `spec`'s plan that its webhook asks for: `start` when a job
+    just started (`started`; sent for the plan's first), `stage` once all jobs of `job`'s stage have succeeded,
+    `completed` once the plan has ended. Call it after the transition's write. Never raises for Redis trouble: a
+    lost webhook must not fail the job that made the transition."""
+    if spec.webhook is None:
+        return
+    wanted = set(spec.webhook.events)
+    if not (wanted & ({"start"} if started else {"stage", "completed"})):
         return
     try:
         record = PlanRecords(redis).get(spec.id)
         if record is None:
             return
-        stage = _stage_ended(record, job) if event == "stage" and job is not None else None
-        if event == "stage" and stage is None:
+        if started:
+            _enqueue(redis, settings, record, "start")
             return
-        msg_id = f"msg_{spec.id}_{event}" + (f"_{stage}" if stage else "")
-        intervals = retry_intervals(settings.webhook_backoff_s, settings.webhook_retry_window_s)
-        if not redis.set(f"lvp:webhook-sent:{msg_id}", 1, nx=True, ex=settings.webhook_retry_window_s + 3600):
-            return
-        delivery = Delivery(
-            id=msg_id,
-            plan_id=spec.id,
-            owner=spec.owner,
-            url=spec.webhook.url,
-            event=event,
-            stage=stage,
-            body=plan_json(record).decode(),
-        )
-        queue(WEBHOOK_QUEUE, redis).enqueue_call(
-            DELIVER_JOB,
-            args=(delivery.model_dump(mode="json"),),
-            job_id=msg_id,
-            timeout=int(settings.webhook_timeout_s) + 30,
-            result_ttl=settings.result_ttl_s,
-            failure_ttl=settings.failed_ttl_s,
-            retry=Retry(max=len(intervals), interval=intervals),
-            description=f"{spec.id} webhook {event}" + (f" {stage}" if stage else ""),
-        )
+        if "stage" in wanted and job is not None and (stage := _stage_ended(record, job)):
+            _enqueue(redis, settings, record, "stage", stage)
+        if "completed" in wanted and record.finished:
+            _enqueue(redis, settings, record, "completed")
     except RedisError:
-        log.exception("plan %s: its %s webhook could not be enqueued", spec.id, event)
+        log.exception("plan %s: a webhook could not be enqueued", spec.id)
+
+
+def _enqueue(
+    redis: Redis, settings: Settings, record: PlanRecord, event: WebhookEvent, stage: str | None = None
+) -> None:
+    """Enqueue one message, unless it already was (it is claimed once per plan, event and stage)."""
+    spec = record.spec
+    assert spec.webhook is not None
+    msg_id = f"msg_{spec.id}_{event}" + (f"_{stage}" if stage else "")
+    if not redis.set(f"lvp:webhook-sent:{msg_id}", 1, nx=True, ex=settings.webhook_retry_window_s + 3600):
+        return
+    delivery = Delivery(
+        id=msg_id,
+        plan_id=spec.id,
+        owner=spec.owner,
+        url=spec.webhook.url,
+        event=event,
+        stage=stage,
+        body=plan_json(record).decode(),
+    )
+    intervals = retry_intervals(settings.webhook_backoff_s, settings.webhook_retry_window_s)
+    queue(WEBHOOK_QUEUE, redis).enqueue_call(
+        DELIVER_JOB,
+        args=(delivery.model_dump(mode="json"),),
+        job_id=msg_id,
+        timeout=int(settings.webhook_timeout_s) + 30,
+        result_ttl=settings.result_ttl_s,
+        failure_ttl=settings.failed_ttl_s,
+        retry=Retry(max=len(intervals), interval=intervals),
+        description=f"{spec.id} webhook {event}" + (f" {stage}" if stage else ""),
+    )

@@ -96,9 +96,9 @@ def test_a_delivery_is_signed_with_the_owners_secret(
     redis: Redis, fast_settings: Settings, worker: subprocess.Popen, receiver: Receiver
 ) -> None:
     spec = plan_with_webhook(fast_settings, receiver.url("/hook"))
-    notify(redis, fast_settings, spec, "start")
-    notify(redis, fast_settings, spec, "start")  # once per plan and event
-    notify(redis, fast_settings, spec, "stage")  # not subscribed
+    notify(redis, fast_settings, spec, started=True)
+    notify(redis, fast_settings, spec, started=True)  # once per plan and event
+    notify(redis, fast_settings, spec, spec.jobs[0])  # neither a stage's end (not subscribed anyway) nor the end
     receiver.wait(lambda: len(receiver.received) == 1)
     time.sleep(1.5)
     [message] = receiver.received
@@ -116,7 +116,8 @@ def test_a_receiver_that_fails_twice_gets_the_third_attempt(
 ) -> None:
     receiver.answers["/flaky"] = [500, 503, 200]
     spec = plan_with_webhook(fast_settings, receiver.url("/flaky"))
-    notify(redis, fast_settings, spec, "completed")
+    PlanRecords(redis).set_state(spec.id, "failed", "planning")
+    notify(redis, fast_settings, spec)
     receiver.wait(lambda: len(receiver.on("/flaky")) == 3, timeout_s=30)
     attempts = receiver.on("/flaky")
     assert {a.headers["webhook-id"] for a in attempts} == {f"msg_{spec.id}_completed"}  # one message, three tries
@@ -137,7 +138,7 @@ def test_a_redirect_is_not_followed_and_counts_as_a_failed_attempt(
 ) -> None:
     receiver.answers["/moved"] = [302, 307, 204]
     spec = plan_with_webhook(fast_settings, receiver.url("/moved"))
-    notify(redis, fast_settings, spec, "start")
+    notify(redis, fast_settings, spec, started=True)
     receiver.wait(lambda: len(receiver.on("/moved")) == 3, timeout_s=30)
     time.sleep(1)
     assert receiver.on("/elsewhere") == []
@@ -149,7 +150,7 @@ def test_a_receiver_that_never_answers_2xx_is_given_up_after_the_window(
 ) -> None:
     receiver.answers["/down"] = [500]
     spec = plan_with_webhook(fast_settings, receiver.url("/down"))
-    notify(redis, fast_settings, spec, "start")
+    notify(redis, fast_settings, spec, started=True)
     receiver.wait(lambda: len(receiver.on("/down")) == 3, timeout_s=30)
     time.sleep(4)  # past the window: no fourth attempt
     assert len(receiver.on("/down")) == 3
@@ -164,7 +165,7 @@ def test_the_worker_checks_the_target_again_before_sending(
     strict = start_worker(settings, allow_private=False)
     try:
         spec = plan_with_webhook(fast_settings, receiver.url("/hook"))
-        notify(redis, fast_settings, spec, "start")
+        notify(redis, fast_settings, spec, started=True)
         deadline = time.monotonic() + 20
         while attempt_counts(redis) != {"refused": 1}:
             assert time.monotonic() < deadline, attempt_counts(redis)

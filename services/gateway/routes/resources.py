@@ -82,7 +82,7 @@ def read_routes(dependency: Any, what: str) -> APIRouter:
             before = records.set_state(record.spec.id, "canceled", record.phase, jobs=queued)
         cancel_chain(redis, record.spec)
         if before not in TERMINAL:  # else a job ended the plan first, and sent its event
-            notify(redis, settings, record.spec, "completed")
+            notify(redis, settings, record.spec)
         updated = records.get(record.spec.id)
         assert updated is not None
         return plan_view(updated)
