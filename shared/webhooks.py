@@ -94,7 +94,7 @@ def notify(redis: Redis, settings: Settings, spec: PlanSpec, job: JobRef | None 
     just started (`started`; sent for the plan's first), `stage` once all jobs of `job`'s stage have succeeded,
     `completed` once the plan has ended. Call it after the transition's write. Never raises for Redis trouble: a
     lost webhook must not fail the job that made the transition."""
-    if spec.webhook is None:
+    if spec.webhook is None or (job is not None and job not in spec.jobs):  # a job beside the chain: no event
         return
     wanted = set(spec.webhook.events)
     if not (wanted & ({"start"} if started else {"stage", "completed"})):

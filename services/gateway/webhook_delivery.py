@@ -16,7 +16,8 @@ import ssl
 from redis import Redis
 from rq import get_current_job
 
-from shared.settings import Settings, get_settings
+from shared.context import WorkerContext
+from shared.settings import Settings
 from shared.webhook_signing import headers
 from shared.webhook_targets import Target, UnsafeWebhookTarget, resolve
 from shared.webhooks import Delivery, count_attempt, secret_for
@@ -108,9 +109,7 @@ def send(delivery: Delivery, redis: Redis, settings: Settings) -> str:
     raise DeliveryFailed(f"{where}: {outcome}")
 
 
-def deliver(delivery: dict[str, object]) -> dict[str, str]:
+def deliver(worker: WorkerContext[None], delivery: dict[str, object]) -> dict[str, str]:
     """The RQ job: one attempt at a shared.webhooks.Delivery (as JSON)."""
     message = Delivery.model_validate(delivery)
-    job = get_current_job()
-    assert job is not None, "deliver runs inside an RQ job"
-    return {"id": message.id, "status": send(message, job.connection, get_settings())}
+    return {"id": message.id, "status": send(message, worker.redis, worker.settings)}

@@ -8,12 +8,13 @@ not do. This process loads nothing but the shared package. It belongs to the gat
 contract (the fields, the secrets), yet it is a worker: nothing is sent on the gateway's request path.
 """
 
+from shared.settings import Settings
 from shared.webhooks import WEBHOOK_QUEUE
 from shared.worker import run_worker
 
 
-def setup() -> None:
-    """Nothing to load."""
+def setup(settings: Settings) -> None:
+    """Nothing to load: the context's settings and Redis are all a delivery needs."""
 
 
 if __name__ == "__main__":
