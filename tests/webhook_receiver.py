@@ -1,5 +1,6 @@
 """A real HTTP receiver on 127.0.0.1 for webhook tests: it records every request and answers by script."""
 
+import ssl
 import threading
 import time
 from collections.abc import Callable
@@ -19,10 +20,11 @@ class Received:
 @dataclass
 class Receiver:
     """`answers` maps a path to the status codes of its successive requests (the last one repeats); a 3xx
-    redirects to /elsewhere."""
+    redirects to /elsewhere. With `tls` (certificate and key files) it serves HTTPS."""
 
     answers: dict[str, list[int]] = field(default_factory=dict)
     received: list[Received] = field(default_factory=list)
+    tls: tuple[str, str] | None = None
 
     def __post_init__(self) -> None:
         receiver = self
@@ -44,11 +46,16 @@ class Receiver:
                 pass
 
         self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        if self.tls is not None:
+            context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+            context.load_cert_chain(*self.tls)
+            self.server.socket = context.wrap_socket(self.server.socket, server_side=True)
         self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
         self.thread.start()
 
     def url(self, path: str) -> str:
-        return f"http://127.0.0.1:{self.server.server_address[1]}{path}"
+        scheme = "https" if self.tls else "http"
+        return f"{scheme}://127.0.0.1:{self.server.server_address[1]}{path}"
 
     def on(self, path: str) -> list[Received]:
         return [r for r in self.received if r.path == path]

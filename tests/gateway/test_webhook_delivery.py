@@ -3,6 +3,7 @@ included) to a real receiver on 127.0.0.1: signed messages, retries with backoff
 target checked again before each attempt, each attempt counted."""
 
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -34,8 +35,9 @@ def receiver() -> Iterator[Receiver]:
     running.close()
 
 
-def start_worker(settings: Settings, allow_private: bool) -> subprocess.Popen:
+def start_worker(settings: Settings, allow_private: bool, **extra_env: str) -> subprocess.Popen:
     env = {
+        **extra_env,
         "PATH": "/usr/bin:/bin",
         "PYTHONPATH": str(ROOT),
         "LVP_REDIS_URL": settings.redis_url or "",
@@ -174,3 +176,57 @@ def test_the_worker_checks_the_target_again_before_sending(
         assert receiver.received == [] and attempt_counts(redis) == {"refused": 1}
     finally:
         stop(strict)
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command to make a certificate")
+def test_https_deliveries_verify_the_receivers_certificate(
+    redis: Redis, settings: Settings, fast_settings: Settings, tmp_path: Path
+) -> None:
+    """Connected to the checked address, the TLS handshake still verifies the certificate for the URL's host: a
+    worker that trusts the receiver's certificate (SSL_CERT_FILE) delivers, one that does not fails the attempt."""
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "1",
+            "-subj",
+            "/CN=127.0.0.1",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1",
+            "-keyout",
+            str(key),
+            "-out",
+            str(cert),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    receiver = Receiver(tls=(str(cert), str(key)))
+    try:
+        spec = plan_with_webhook(fast_settings, receiver.url("/tls"))
+        trusting = start_worker(settings, allow_private=True, SSL_CERT_FILE=str(cert))
+        try:
+            notify(redis, fast_settings, spec, started=True)
+            receiver.wait(lambda: len(receiver.received) == 1, timeout_s=20)
+        finally:
+            stop(trusting)
+        verify(secret_for(redis, spec.owner), receiver.received[0].headers, receiver.received[0].body)
+        untrusting = start_worker(settings, allow_private=True)
+        try:
+            PlanRecords(redis).set_state(spec.id, "failed", "planning")
+            notify(redis, fast_settings, spec)
+            deadline = time.monotonic() + 20
+            while attempt_counts(redis).get("failed", 0) < 3:
+                assert time.monotonic() < deadline, attempt_counts(redis)
+                time.sleep(0.1)
+        finally:
+            stop(untrusting)
+        assert len(receiver.received) == 1 and attempt_counts(redis) == {"delivered": 1, "failed": 3}
+    finally:
+        receiver.close()
