@@ -119,6 +119,14 @@ services:
       <<: *environment
       LVP_METRICS_PORT: 9103
 
+  # Sends the plans' webhooks (the gateway's image: it loads nothing but the shared package).
+  webhooks:
+    <<: *service
+    build:
+      <<: *build
+      target: gateway
+    command: ["python", "-m", "services.gateway.webhook_worker"]
+
   planner-gpu:
     <<: *service
     profiles: ["gpu"]

@@ -38,6 +38,7 @@ from shared.records import Fence, PlanRecord, PlanRecords, now
 from shared.schemas.common import Problem
 from shared.schemas.plan import JobRef, JobState, Phase
 from shared.store import MANIFEST, Store
+from shared.webhooks import notify
 
 log = logging.getLogger("lvp.jobs")
 
@@ -228,10 +229,12 @@ def run_job(
         ctx = JobContext(worker.records, worker.store, record, job, depends_on)
     ctx.events = JobEvents(record.spec, job_name, worker=rq_job.worker_name or "", metrics=worker.metrics)
     try:
-        status = _attempt(ctx, core, backend)
+        status = _attempt(worker, ctx, core, backend)
     except Superseded as stale:
         log.warning("%s; it stops and writes nothing more", stale.detail)
         status = "superseded"
+    finally:
+        notify(worker.redis, worker.settings, record.spec, ctx.job)
     if status != "skipped":
         ctx.events.ended(status, logging.INFO if status == "succeeded" else logging.WARNING)
     result: dict[str, Any] = {"plan_id": plan_id, "job": job_name, "status": status}
@@ -240,13 +243,16 @@ def run_job(
     return result
 
 
-def _attempt(ctx: JobContext, core: Callable[[JobContext], None], backend: str | None) -> str:
+def _attempt(
+    worker: WorkerContext[object], ctx: JobContext, core: Callable[[JobContext], None], backend: str | None
+) -> str:
     """One attempt; returns how it ended. Superseded passes through: a stale attempt writes no ending."""
     instance = f"/v1/plans/{ctx.plan_id}"
     try:
         if not (ctx.inputs_ready() and ctx.start(backend)):
             return "skipped"
         ctx.events.started(ctx.fence.attempt)
+        notify(worker.redis, worker.settings, ctx.spec, ctx.job, started=True)
         core(ctx)
         ctx.succeed()
         return "succeeded"
@@ -331,3 +337,4 @@ def on_job_failure(worker: WorkerContext[object], job: Job) -> None:
             error=problem,
             jobs=[state.model_copy(update={"status": "failed", "finished_at": now(), "error": problem})],
         )
+    notify(worker.redis, worker.settings, record.spec)

@@ -51,6 +51,7 @@ from shared.metrics import WorkerMetrics
 from shared.metrics import serve as serve_metrics
 from shared.queue import connect, queue
 from shared.records import PlanRecords
+from shared.scheduler import SchedulerThread
 from shared.settings import Settings, get_settings
 from shared.store import open_store
 
@@ -167,9 +168,10 @@ def worker_context(
     )
 
 
-def run_worker(queue_name: str, setup: Callable[[Settings], object]) -> None:
+def run_worker(queue_name: str, setup: Callable[[Settings], object], with_scheduler: bool = False) -> None:
     """A worker process's entry point: build its context from the settings, then serve `queue_name` (and its
-    metrics on LVP_METRICS_PORT, when set)."""
+    metrics on LVP_METRICS_PORT, when set); `with_scheduler`: also run RQ's scheduler, which enqueues the jobs
+    retried after an interval once it is over (shared.scheduler)."""
     settings = get_settings()
     configure(settings.log_format, settings.log_level)
     if settings.log_level != "debug":
@@ -179,6 +181,14 @@ def run_worker(queue_name: str, setup: Callable[[Settings], object]) -> None:
     metrics.watch_gpu()
     if settings.metrics_port:
         serve_metrics(metrics.registry, settings.metrics_host, settings.metrics_port, settings.metrics_key)
-    worker = HeartbeatWorker([queue(queue_name, context.redis)], context)
+    queues = [queue(queue_name, context.redis)]
+    worker = HeartbeatWorker(queues, context)
     threading.Thread(target=_reap_forever, args=(worker, context.settings.heartbeat_ttl_s / 3), daemon=True).start()
-    worker.work(with_scheduler=False, logging_level="WARNING")
+    scheduler = SchedulerThread(queues) if with_scheduler else None
+    if scheduler is not None:
+        scheduler.start()
+    try:
+        worker.work(with_scheduler=False, logging_level="WARNING")
+    finally:
+        if scheduler is not None:
+            scheduler.stop()
