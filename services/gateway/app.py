@@ -20,7 +20,7 @@ from services.gateway.executor_answers import ANSWER_TIMEOUT_S
 from services.gateway.head import HeadAsGet
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
-from services.gateway.routes import executions, exports, extractions, health, plans, viewer
+from services.gateway.routes import apidocs, executions, exports, extractions, health, plans, viewer
 from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from services.gateway.views import plan_json
 from shared.records import PlanRecords
@@ -61,7 +61,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.answers.close()
         await app.state.aredis.aclose()
 
-    app = FastAPI(title="Large Video Planner", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
+    # /docs and /redoc come from routes/apidocs.py, which serves their assets itself instead of FastAPI's CDN links.
+    app = FastAPI(
+        title="Large Video Planner",
+        version="1.0.0",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+    )
     app.state.settings = settings
     app.state.api_keys = settings.keys()
     app.state.store = open_store(settings.store)
@@ -74,6 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(executions.router)
     app.include_router(exports.router)
     app.include_router(viewer.router)
+    app.include_router(apidocs.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 
