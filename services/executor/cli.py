@@ -38,7 +38,7 @@ def _floats(values: list[str]) -> list[float]:
     return [float(v) for item in values for v in item.replace(",", " ").split()]
 
 
-def _summary(commands: RobotCommands) -> str:
+def summary(commands: RobotCommands) -> str:
     return (
         f"{commands.status}: {len(commands.points)} points at {commands.control_hz:g} Hz over "
         f"{commands.limits.duration:.2f} s, {commands.ik.reached_fraction:.1%} of waypoints reached, peak "
@@ -69,14 +69,14 @@ def run(args: argparse.Namespace) -> int:
         commands = execute(request)
     except ExecutionFailed as exc:
         write_output(exc.commands.model_dump_json(by_alias=True, indent=2), args.output)
-        print(f"lvp execute: {_summary(exc.commands)}\nlvp execute: {exc.detail}", file=sys.stderr)
+        print(f"lvp execute: {summary(exc.commands)}\nlvp execute: {exc.detail}", file=sys.stderr)
         return 1
     except (OSError, ValueError, ValidationError, LVPError) as exc:
         # ValidationError is a ValueError; json errors too. Their messages name the field and the bad value.
         print(f"lvp execute: {getattr(exc, 'detail', None) or exc}", file=sys.stderr)
         return 2
     write_output(commands.model_dump_json(by_alias=True, indent=2), args.output)
-    print(f"lvp execute: {_summary(commands)}", file=sys.stderr)
+    print(f"lvp execute: {summary(commands)}", file=sys.stderr)
     return 0
 
 

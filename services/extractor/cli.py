@@ -35,8 +35,11 @@ def parse_intrinsics(text: str) -> Intrinsics:
     try:
         fx, fy, cx, cy = (float(v) for v in values)
         return Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy)
-    except (ValueError, ValidationError) as exc:
-        raise InvalidInput(f"--intrinsics {text!r}: {exc}") from None
+    except ValidationError as exc:  # before ValueError, which it subclasses
+        first = exc.errors(include_url=False)[0]
+        raise InvalidInput(f"--intrinsics {text!r}: {first['loc'][0]}: {first['msg']}") from None
+    except ValueError:
+        raise InvalidInput(f"--intrinsics must be fx,fy,cx,cy (4 numbers), got {text!r}") from None
 
 
 def _read(path: Path, what: str) -> bytes:
@@ -46,7 +49,7 @@ def _read(path: Path, what: str) -> bytes:
         raise InvalidInput(f"cannot read the {what} {path}: {exc.strerror}") from None
 
 
-def _summary(doc: HandTrajectory) -> str:
+def summary(doc: HandTrajectory) -> str:
     q, r = doc.quality, doc.retargeting
     assert q is not None and r is not None and doc.camera_motion is not None
     events = ", ".join(f"{e.kind}@{e.frame}" for e in r.gripper.events) or "none"
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"lvp extract: {exc}", file=sys.stderr)
         return 2
     write_output(doc.model_dump_json(by_alias=True), args.output)
-    print(f"lvp extract: {_summary(doc)}", file=sys.stderr)
+    print(f"lvp extract: {summary(doc)}", file=sys.stderr)
     return 0
 
 

@@ -117,10 +117,7 @@ def convert(
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """`lvp convert [--model-dir DIR] --out DIR [--dtype bfloat16] [--shard-size-gb 5] [--config-dir DIR]
-    [--trust-pickle]`; 0 on success, 2 when the files are missing or mismatched or `--out` exists."""
-    parser = argparse.ArgumentParser(prog="lvp convert", description=__doc__)
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument(
         "--model-dir", type=Path, default=None, help="folder in the original layout (default: LVP_MODEL_DIR)"
     )
@@ -138,7 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="allow Python objects in the checkpoint's pickle (runs code from the file: trusted only)",
     )
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """0 on success, 2 when the files are missing or mismatched or `--out` exists."""
     model_dir = args.model_dir or get_settings().model_dir
     try:
         out = convert(
@@ -150,10 +151,16 @@ def main(argv: list[str] | None = None) -> int:
             trust_pickle=args.trust_pickle,
         )
     except (ModelFilesError, FileExistsError) as error:
-        print(error, file=sys.stderr)
+        print(f"lvp convert: {error}", file=sys.stderr)
         return 2
     print(f"converted {model_dir} -> {out}; set LVP_MODEL_DIR={out}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`lvp convert [--model-dir DIR] --out DIR [--dtype bfloat16] [--shard-size-gb 5] [--config-dir DIR]
+    [--trust-pickle]`. Mounted in `lvp` with `add_arguments` and `run`."""
+    return run(add_arguments(argparse.ArgumentParser(prog="lvp convert", description=__doc__)).parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,61 @@
+"""The `lvp` argument parser: argparse, but every usage error is one line naming the command, with the nearest
+option, command or choice suggested for a typo (argparse 3.11 suggests nothing), and exit status 2."""
+
+import argparse
+import difflib
+import re
+from collections.abc import Sequence
+from typing import NoReturn
+
+USAGE_EXIT = 2
+INVALID_CHOICE = re.compile(r"^argument (?P<argument>[^:]+): invalid choice: '(?P<value>[^']*)'")
+
+
+class UsageError(Exception):
+    """A command line that cannot run as given (a missing file, options that do not go together): exit status 2."""
+
+
+def nearest(word: str, candidates: Sequence[str]) -> str | None:
+    matches = difflib.get_close_matches(word, candidates, n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+class Parser(argparse.ArgumentParser):
+    def parse_args(  # type: ignore[override]  # always a Namespace here: `namespace` is never passed
+        self, args: Sequence[str] | None = None, namespace: None = None
+    ) -> argparse.Namespace:
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            # Unknown arguments pass up from the subcommand that met them: suggest from that one's options.
+            owner = self._subcommand(parsed)
+            hint = next((h for h in (owner._option_hint(extra) for extra in extras) if h), "")
+            owner.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
+        return parsed
+
+    def _subcommand(self, parsed: argparse.Namespace) -> "Parser":
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                chosen = action.choices.get(getattr(parsed, action.dest, None))
+                if isinstance(chosen, Parser):
+                    return chosen._subcommand(parsed)
+        return self
+
+    def _option_hint(self, extra: str) -> str:
+        if not extra.startswith("-"):
+            return ""
+        match = nearest(extra.split("=", 1)[0], list(self._option_string_actions))
+        return f"; did you mean {match}?" if match else ""
+
+    def _choice_hint(self, message: str) -> str:
+        found = INVALID_CHOICE.match(message)
+        if found is None:
+            return ""
+        name = found["argument"]
+        for action in self._actions:
+            if action.choices is not None and name in (*action.option_strings, action.dest, action.metavar):
+                match = nearest(found["value"], [str(choice) for choice in action.choices])
+                return f"; did you mean {match!r}?" if match else ""
+        return ""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_EXIT, f"{self.prog}: {message}{self._choice_hint(message)} (see {self.prog} --help)\n")
