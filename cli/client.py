@@ -123,16 +123,18 @@ class Client:
 
     def follow(self, plan_id: str) -> Iterator[dict[str, Any]]:
         """The plan's status documents from its event stream, as they change, to the end of a finished plan's
-        stream. A dropped connection, or a gateway that is unreachable or answers 502-504 (Redis down, say), is
-        tried again for up to GIVE_UP_S: the stream starts over with the current status, so nothing is lost. Other
-        errors raise ApiError."""
+        stream. Once the gateway was reached, a dropped connection, or a gateway that is unreachable or answers
+        502-504 (Redis down, say), is tried again for up to GIVE_UP_S: the stream starts over with the current
+        status, so nothing is lost. Other errors raise ApiError; a gateway never reached raises Unreachable."""
         path = f"{_root(plan_id)}/events"
         timeout = httpx.Timeout(self.http.timeout.connect, read=STREAM_READ_S)
         failing_since: float | None = None
         last: dict[str, Any] | None = None
+        reached = False
         while True:
             try:
                 with self.http.stream("GET", path, timeout=timeout) as response:
+                    reached = True
                     if response.status_code >= 400:
                         response.read()
                         raise ApiError(response)
@@ -146,7 +148,8 @@ class Client:
                 if isinstance(error, ApiError) and error.status not in UNAVAILABLE:
                     raise
                 failing_since = failing_since or time.monotonic()
-                if time.monotonic() - failing_since > GIVE_UP_S:
+                # A gateway never reached is a wrong URL more likely than an outage: no point in waiting for it.
+                if not reached or time.monotonic() - failing_since > GIVE_UP_S:
                     if isinstance(error, httpx.TransportError):
                         raise Unreachable(self.url, error) from error
                     raise

@@ -4,6 +4,7 @@ option, command or choice suggested for a typo (argparse 3.11 suggests nothing),
 import argparse
 import difflib
 import re
+import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -21,6 +22,15 @@ def nearest(word: str, candidates: Sequence[str]) -> str | None:
 
 
 class Parser(argparse.ArgumentParser):
+    given: list[str] = []
+    """The arguments this parser (a subcommand's: its own part of the command line) was last asked to parse."""
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        self.given = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
     def parse_args(  # type: ignore[override]  # always a Namespace here: `namespace` is never passed
         self, args: Sequence[str] | None = None, namespace: None = None
     ) -> argparse.Namespace:
@@ -57,5 +67,15 @@ class Parser(argparse.ArgumentParser):
                 return f"; did you mean {match!r}?" if match else ""
         return ""
 
+    def _misspelt_hint(self) -> str:
+        """For a missing required option: the nearest spelling of an unknown option given instead."""
+        unknown = (
+            w for w in self.given if w.startswith("--") and w.split("=", 1)[0] not in self._option_string_actions
+        )
+        return next((hint for hint in map(self._option_hint, unknown) if hint), "")
+
     def error(self, message: str) -> NoReturn:
-        self.exit(USAGE_EXIT, f"{self.prog}: {message}{self._choice_hint(message)} (see {self.prog} --help)\n")
+        hint = self._choice_hint(message)
+        if not hint and message.startswith("the following arguments are required"):
+            hint = self._misspelt_hint()
+        self.exit(USAGE_EXIT, f"{self.prog}: {message}{hint} (see {self.prog} --help)\n")
