@@ -25,11 +25,15 @@ EXAMPLE_INSTRUCTION = "pick up the red cup and lift it"
 INPUT_ERRORS = (400, 413, 415, 422)
 """Answers that mean the request's input was wrong: a usage error, like a bad value caught here."""
 
-# Offline tools of the services, imported only when run so that `lvp plan` never loads torch or Pinocchio.
+# Offline tools, imported only when run so that `lvp plan` never loads torch or Pinocchio.
 TOOLS = {
     "extract": ("services.extractor.cli", "hand trajectory from a video, locally (no service)"),
     "execute": ("services.executor.cli", "robot commands from a trajectory, locally (no service)"),
     "convert": ("services.planner.backends.lvp.convert", "convert the LVP checkpoint for fast loading"),
+    "healthcheck": (
+        "cli.healthcheck",
+        "exit 0 when the gateway is ready, or a worker of a queue on this host is alive",
+    ),
 }
 
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# End-to-end test of docker-compose.yml (`make compose-test`): build the images, run the stack, post a plan, wait
-# for it to succeed, download its video, tear everything down.
+# End-to-end test of docker-compose.yml (`make compose-test`): build the images, run the stack, wait until every
+# service's health check passes, post a plan, wait for it to succeed, download its video, tear everything down.
 #
 # It runs its own Docker daemon (Debian's docker.io) with its data, its socket and its containers under a temp dir,
 # without a bridge network or iptables rules, so it disturbs nothing else on the machine. Every container uses the
@@ -21,6 +21,7 @@ PROJECT=lvp-compose-test
 APP_SERVICES=(gateway planner extractor executor)
 API_KEY="compose-test-$RANDOM$RANDOM"
 PLAN_TIMEOUT_S=300
+HEALTH_TIMEOUT_S=300
 T0=$SECONDS
 
 log() { printf '[compose-test %4ds] %s\n' "$((SECONDS - T0))" "$*" >&2; }
@@ -267,15 +268,30 @@ PY
   echo "$WORK/input.png"
 }
 
-# /readyz: Redis answers and a worker is registered on every queue, so a worker that cannot start fails here.
-wait_for_stack() {
-  local i
-  for i in $(seq 120); do
-    if curl --silent --fail --noproxy '*' --max-time 2 "http://127.0.0.1:$GATEWAY_PORT/readyz" >/dev/null; then return; fi
-    sleep 1
+# Every service's health check (docker-compose.yml): Redis answers, each worker heartbeats in Redis, and the gateway's
+# /readyz answers 200 (Redis, a worker on every queue, free space), so a worker that cannot start fails here.
+wait_for_health() {
+  local service id state deadline=$((SECONDS + HEALTH_TIMEOUT_S)) pending
+  while :; do
+    pending=()
+    for service in redis "${APP_SERVICES[@]}"; do
+      id=$(compose ps -q "$service")
+      state=$("$DOCKER" inspect --format \
+        '{{.State.Status}}{{if .State.Health}}, {{.State.Health.Status}}{{else}}, no health check{{end}}' \
+        "$id" 2>/dev/null || echo "no container")
+      [[ $state == "running, healthy" ]] || pending+=("$service ($state)")
+      # Unhealthy may pass again (a worker restarted by its policy): only the deadline decides.
+    done
+    ((${#pending[@]} == 0)) && break
+    if ((SECONDS >= deadline)); then
+      for service in "${APP_SERVICES[@]}"; do
+        "$DOCKER" inspect --format "$service: {{json .State.Health}}" "$(compose ps -q "$service")" >&2 || true
+      done
+      die "not healthy after ${HEALTH_TIMEOUT_S}s: ${pending[*]}"
+    fi
+    sleep 2
   done
-  die "the stack was not ready (/readyz on 127.0.0.1:$GATEWAY_PORT) in 120 s: $(curl --silent --noproxy '*' \
-    --max-time 2 "http://127.0.0.1:$GATEWAY_PORT/readyz")"
+  log "every service healthy ($(curl --silent --noproxy '*' --max-time 2 "http://127.0.0.1:$GATEWAY_PORT/readyz"))"
 }
 
 run_plan() {
@@ -354,7 +370,7 @@ main() {
   STACK_UP=1
   compose up --detach --no-build >&2
   log "stack up: redis on 127.0.0.1:$REDIS_PORT, gateway on 127.0.0.1:$GATEWAY_PORT"
-  wait_for_stack
+  wait_for_health
   run_plan
 }
 

@@ -145,3 +145,43 @@ def test_redis_keeps_an_append_only_file_on_a_volume() -> None:
     command = redis["command"]
     assert command[command.index("--appendonly") + 1] == "yes"
     assert any(volume.endswith(":/data") for volume in redis["volumes"])
+
+
+WORKER_QUEUES = {"planner": "planner", "planner-gpu": "planner", "extractor": "extractor", "executor": "executor"}
+"""Each worker service and the queue its worker takes jobs from."""
+
+
+def _seconds(duration: str) -> float:
+    """A compose duration (`90s`, `10m`, `1h30m`) in seconds."""
+    parts = re.fullmatch(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?", duration)
+    assert parts is not None and duration, f"not a compose duration: {duration!r}"
+    hours, minutes, seconds = (int(p or 0) for p in parts.groups())
+    return hours * 3600 + minutes * 60 + seconds
+
+
+@pytest.mark.parametrize("service", sorted(BUILT))
+def test_every_service_has_a_health_check_that_starts_after_redis_is_healthy(service: str) -> None:
+    spec = SERVICES[service]
+    check = spec["healthcheck"]["test"]
+    expected = ["gateway"] if service == "gateway" else ["worker", WORKER_QUEUES[service]]
+    assert check == ["CMD", "python", "-m", "cli.healthcheck", *expected], check
+    assert importlib.util.find_spec("cli.healthcheck") is not None
+    assert spec["depends_on"]["redis"]["condition"] == "service_healthy"
+    assert _seconds(spec["healthcheck"]["timeout"]) > 2 * 3.0  # cli.healthcheck's own network timeouts fit
+    if service == "gateway":  # its /readyz needs a worker on every queue: it may not count failures before they run
+        workers = [SERVICES[name] for name in ("planner", "extractor", "executor")]
+        assert _seconds(spec["healthcheck"]["start_period"]) >= max(
+            _seconds(w["healthcheck"]["start_period"]) for w in workers
+        )
+
+
+@pytest.mark.parametrize("service", sorted(WORKER_QUEUES))
+def test_a_worker_may_finish_its_running_job_before_it_is_killed(service: str) -> None:
+    field = "stage_timeout_s" if WORKER_QUEUES[service] == "planner" else "job_timeout_s"
+    limit_s = Settings.model_fields[field].default
+    assert _seconds(SERVICES[service]["stop_grace_period"]) >= limit_s
+
+
+def test_tests_benches_caches_and_the_venv_stay_out_of_the_images() -> None:
+    ignored = {line.strip() for line in (ROOT / ".dockerignore").read_text().splitlines()}
+    assert {"tests", "bench", ".cache", ".venv", ".git"} <= ignored
