@@ -85,16 +85,13 @@ class Client:
         self, image: Path, instructions: list[str], depth: Path | None = None, **options: object
     ) -> dict[str, Any]:
         """POST /v1/plans: the image file, one instruction per stage, an optional depth map (16-bit PNG, mm) and
-        the plan's options as keyword arguments (the API's field names; None: left out). The queued plan."""
+        the plan's options as keyword arguments (the API's field names; None: left out; a dict such as
+        `intrinsics` goes as JSON, a list such as `webhook_events` comma-separated). The queued plan."""
         # Text fields go in as parts without a filename: httpx's `data=` cannot repeat a field.
         parts: list[tuple[str, tuple[str | None, Any] | tuple[str, bytes, str]]] = [
             ("instruction", (None, text)) for text in instructions
         ]
-        parts += [
-            (k, (None, json.dumps(v) if isinstance(v, (dict, list)) else str(v)))
-            for k, v in options.items()
-            if v is not None
-        ]
+        parts += [(k, (None, _form_value(v))) for k, v in options.items() if v is not None]
         parts.append(("image", (image.name, image.read_bytes(), "application/octet-stream")))
         if depth is not None:
             parts.append(("depth", (depth.name, depth.read_bytes(), "image/png")))
@@ -179,6 +176,15 @@ class Client:
             target.write_bytes(self._call("GET", f"{artifacts}/{entry['name']}").content)
             written.append(target)
         return written
+
+
+def _form_value(value: object) -> str:
+    """A multipart text field: objects as JSON, lists comma-separated, as the API's form reads them."""
+    if isinstance(value, dict):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return ",".join(str(item) for item in value)
+    return str(value)
 
 
 def _root(plan_id: str) -> str:

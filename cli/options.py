@@ -120,5 +120,5 @@ def plan_fields(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(
                 f"--webhook-events takes {', '.join(WEBHOOK_EVENTS)} (comma-separated), got {args.webhook_events!r}"
             )
-        fields["webhook_events"] = events
+        fields["webhook_events"] = ",".join(events)  # the form field's comma-separated form
     return {name: value for name, value in fields.items() if value is not None}

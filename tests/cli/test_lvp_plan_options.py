@@ -8,16 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from redis import Redis
 
 from cli.main import parser
-from shared.schemas.plan import PlanOptions
+from shared.records import PlanRecords
+from shared.schemas.plan import PlanOptions, PlanSpec
+from shared.settings import Settings
 from tests.cli.lvp_process import lvp, one_line_error
 from tests.conftest import Gateway
 from tests.images import scene
 
 CALIBRATION = {"rotation": [[0, 0, 1], [-1, 0, 0], [0, -1, 0]], "translation": [0.5, 0.0, 0.4]}
-API_ONLY = {"webhook_events"}
-"""Fields whose option is named otherwise or takes another form (checked by their own tests)."""
 
 
 def plan_parser_actions() -> dict[str, str]:
@@ -39,7 +40,7 @@ def files(tmp_path: Path) -> dict[str, Path]:
 
 def test_every_field_of_the_api_is_an_option_with_help_and_default() -> None:
     options = plan_parser_actions()
-    for field in PlanOptions.model_fields:
+    for field in [*PlanOptions.model_fields, "webhook", "webhook_events"]:
         option = f"--{field.replace('_', '-')}"
         assert option in options, f"lvp plan has no {option} for the API's {field}"
         assert "(default: " in options[option] and len(options[option]) > 20, (option, options[option])
@@ -108,22 +109,25 @@ def test_options_left_out_take_the_service_defaults(gateway: Gateway, files: dic
     assert isinstance(options["seed"], int)  # drawn by the gateway
 
 
-@pytest.mark.skipif("webhook" not in PlanOptions.model_fields, reason="the API has no webhooks (issue 13 part B)")
-def test_webhook_options_reach_the_plan(gateway: Gateway, files: dict[str, Path]) -> None:
-    result = lvp(
-        "plan",
-        str(files["image"]),
-        "pick up the cup",
-        "--webhook",
-        "http://127.0.0.1:9/hook",
-        "--webhook-events",
-        "start,completed",
-        url=gateway.url,
-    )
+@pytest.mark.skipif("webhook" not in PlanSpec.model_fields, reason="the API has no webhooks (issue 13 part B)")
+def test_webhook_options_reach_the_plan(settings: Settings, redis: Redis, files: dict[str, Path]) -> None:
+    # A receiver on loopback: allowed only when private targets are (as the webhook tests allow them).
+    with Gateway(settings.model_copy(update={"webhook_allow_private": True})) as gateway:
+        result = lvp(
+            "plan",
+            str(files["image"]),
+            "pick up the cup",
+            "--webhook",
+            "http://127.0.0.1:9/hook",
+            "--webhook-events",
+            "start, completed",
+            url=gateway.url,
+        )
     assert result.returncode == 0, result.stderr
-    options = json.loads(result.stdout)["options"]
-    assert options["webhook"] == "http://127.0.0.1:9/hook"
-    assert options["webhook_events"] == ["start", "completed"]
+    record = PlanRecords(redis).get(json.loads(result.stdout)["id"])
+    assert record is not None
+    webhook = record.spec.webhook  # type: ignore[attr-defined]  # (the field exists, or this test is skipped)
+    assert (webhook.url, webhook.events) == ("http://127.0.0.1:9/hook", ["start", "completed"])
 
 
 @pytest.mark.parametrize(
