@@ -44,8 +44,10 @@ class ApiError(ClientError):
 
 class Unreachable(ClientError):
     def __init__(self, url: str, error: httpx.TransportError) -> None:
-        reason = str(error) or type(error).__name__
-        super().__init__(f"cannot reach the gateway at {url}: {reason}")
+        if isinstance(error, httpx.TimeoutException):
+            super().__init__(f"the gateway at {url} did not answer in time ({type(error).__name__})")
+        else:
+            super().__init__(f"cannot reach the gateway at {url}: {str(error) or type(error).__name__}")
 
 
 class Client:
