@@ -193,10 +193,10 @@ def _root(plan_id: str) -> str:
     return f"/v1/{'extractions' if plan_id.startswith('ex_') else 'plans'}/{plan_id}"
 
 
-def status_events(response: httpx.Response) -> Iterator[dict]:
+def status_events(response: httpx.Response) -> Iterator[dict[str, Any]]:
     """The `status` events of a server-sent event stream, parsed, as they arrive (comments and other events are
     skipped)."""
-    name, data = "message", []
+    name, data = "message", list[str]()
     for line in response.iter_lines():
         if not line:
             if name == "status" and data:

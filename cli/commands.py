@@ -6,8 +6,11 @@ and turned into one line by `cli.main`."""
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from pydantic import ValidationError
 
 from cli.client import Client
 from cli.options import plan_fields, read_file
@@ -20,6 +23,11 @@ from shared.settings import get_settings
 
 INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT), as shells report it."""
+SUMMARIES: dict[str, Callable[[dict[str, Any]], str]] = {
+    "trajectory": lambda doc: trajectory_summary(HandTrajectory.model_validate(doc)),
+    "commands": lambda doc: commands_summary(RobotCommands.model_validate(doc)),
+}
+"""A plan's documents, by link name, each told in one line as `lvp extract` and `lvp execute` tell them."""
 
 
 def client(args: argparse.Namespace) -> Client:
@@ -41,12 +49,14 @@ def _again(args: argparse.Namespace, command: str) -> str:
 
 def print_summary(api: Client, plan: dict[str, Any]) -> None:
     """What the plan made, as `lvp extract` and `lvp execute` report it: its trajectory and its commands."""
-    trajectory = api.document(plan, "trajectory")
-    if trajectory is not None:
-        note(f"trajectory: {trajectory_summary(HandTrajectory.model_validate(trajectory))}")
-    commands = api.document(plan, "commands")
-    if commands is not None:
-        note(f"commands: {commands_summary(RobotCommands.model_validate(commands))}")
+    for name, summary in SUMMARIES.items():
+        document = api.document(plan, name)
+        if document is None:
+            continue
+        try:
+            note(f"{name}: {summary(document)}")
+        except ValidationError as exc:  # a gateway of another version than this client
+            note(f"{name}: not summarised ({exc.error_count()} fields unlike this client's schema)")
     error = plan.get("error")
     if error:
         note(f"{plan['id']} {plan['status']}: {error['title']}: {error.get('detail', '')}")

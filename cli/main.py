@@ -64,9 +64,7 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
-def _remote(
-    commands_: "argparse._SubParsersAction[argparse.ArgumentParser]", name: str, text: str
-) -> argparse.ArgumentParser:
+def _remote(commands_: "argparse._SubParsersAction[Parser]", name: str, text: str) -> argparse.ArgumentParser:
     sub = commands_.add_parser(name, help=text, description=text)
     sub.add_argument("--url", help="gateway URL (default: LVP_URL, else http://127.0.0.1:8000)")
     sub.add_argument("--key", help="API key (default: LVP_API_KEY)")

@@ -45,7 +45,7 @@ class Parser(argparse.ArgumentParser):
     def _subcommand(self, parsed: argparse.Namespace) -> "Parser":
         for action in self._actions:
             if isinstance(action, argparse._SubParsersAction):
-                chosen = action.choices.get(getattr(parsed, action.dest, None))
+                chosen = action.choices.get(str(getattr(parsed, action.dest, "")))
                 if isinstance(chosen, Parser):
                     return chosen._subcommand(parsed)
         return self
