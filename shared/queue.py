@@ -18,6 +18,8 @@ from shared.schemas.plan import JobRef, PlanSpec
 from shared.settings import Settings
 
 QUEUES = ("planner", "extractor", "executor")
+WEBHOOK_QUEUE = "webhooks"
+"""Deliveries of webhooks (shared.webhooks); served by their own worker, not needed for a plan to run."""
 PLANNER_JOB = "services.planner.jobs.run_stage"
 EXTRACTOR_JOB = "services.extractor.jobs.extract_plan"
 EXECUTOR_JOB = "services.executor.jobs.execute_plan"

@@ -15,7 +15,7 @@ from redis.exceptions import RedisError
 from rq import Retry
 
 from shared.plan_view import plan_json
-from shared.queue import queue
+from shared.queue import WEBHOOK_QUEUE, queue
 from shared.records import PlanRecord, PlanRecords
 from shared.schemas.common import Contract
 from shared.schemas.plan import JobRef, PlanSpec, WebhookEvent
@@ -24,7 +24,6 @@ from shared.webhook_signing import new_secret
 
 log = logging.getLogger("lvp.webhooks")
 
-WEBHOOK_QUEUE = "webhooks"
 DELIVER_JOB = "services.gateway.webhook_delivery.deliver"
 ATTEMPTS_KEY = "lvp:webhook-attempts"
 """Hash: delivery attempts by outcome (delivered, failed, refused), for the metrics."""

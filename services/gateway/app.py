@@ -22,7 +22,7 @@ from services.gateway.head import HeadAsGet
 from services.gateway.metrics import GatewayMetrics
 from services.gateway.openapi_bodies import EXTRA_SCHEMAS
 from services.gateway.record_cache import RecordCache
-from services.gateway.routes import executions, exports, extractions, health, metrics, plans, viewer, webhooks
+from services.gateway.routes import apidocs, executions, exports, extractions, health, metrics, plans, viewer, webhooks
 from services.gateway.submissions import MAX_EXTRACTION_FORM_BYTES, MAX_PLAN_FORM_BYTES
 from shared.plan_view import plan_json
 from shared.records import PlanRecords
@@ -65,7 +65,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.answers.close()
         await app.state.aredis.aclose()
 
-    app = FastAPI(title="Large Video Planner", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
+    # /docs and /redoc come from routes/apidocs.py, which serves their assets itself instead of FastAPI's CDN links.
+    app = FastAPI(
+        title="Large Video Planner",
+        version="1.0.0",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+    )
     app.state.settings = settings
     app.state.api_keys = settings.keys()
     problems.install(app)
@@ -81,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(exports.router)
     app.include_router(viewer.router)
     app.include_router(webhooks.router)
+    app.include_router(apidocs.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 

@@ -8,8 +8,8 @@ not do. This process loads nothing but the shared package. It belongs to the gat
 contract (the fields, the secrets), yet it is a worker: nothing is sent on the gateway's request path.
 """
 
+from shared.queue import WEBHOOK_QUEUE
 from shared.settings import Settings
-from shared.webhooks import WEBHOOK_QUEUE
 from shared.worker import run_worker
 
 

@@ -15,12 +15,12 @@ import pytest
 from redis import Redis
 from rq import Worker
 
-from shared.queue import queue
+from shared.queue import WEBHOOK_QUEUE, queue
 from shared.records import PlanRecords
 from shared.schemas.plan import PlanSpec
 from shared.settings import Settings
 from shared.webhook_signing import verify
-from shared.webhooks import WEBHOOK_QUEUE, attempt_counts, notify, secret_for
+from shared.webhooks import attempt_counts, notify, secret_for
 from tests.conftest import API_KEY, Gateway
 from tests.gateway.test_plan_validation import TEXT, image, post
 from tests.webhook_receiver import Receiver

@@ -12,9 +12,10 @@ from rq.job import Job
 from rq.serializers import JSONSerializer
 
 from shared.plan_view import plan_json
+from shared.queue import WEBHOOK_QUEUE
 from shared.records import PlanRecords
 from shared.settings import Settings
-from shared.webhooks import WEBHOOK_QUEUE, Delivery
+from shared.webhooks import Delivery
 from tests.conftest import API_KEY, OTHER_KEY, Gateway
 from tests.gateway.test_plan_validation import TEXT, assert_nothing_happened, image, post
 from tests.images import scene

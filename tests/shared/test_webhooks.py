@@ -6,11 +6,11 @@ from redis import Redis
 from rq.job import Job
 from rq.serializers import JSONSerializer
 
-from shared.queue import plan_chain
+from shared.queue import WEBHOOK_QUEUE, plan_chain
 from shared.records import PlanRecords, now
 from shared.schemas.plan import JobState, PlanOptions, PlanSpec, Webhook
 from shared.settings import Settings
-from shared.webhooks import WEBHOOK_QUEUE, Delivery, notify, retry_intervals
+from shared.webhooks import Delivery, notify, retry_intervals
 
 
 def test_retries_double_until_the_window_then_stop_at_its_end() -> None:
