@@ -7,14 +7,15 @@ smaller one nearer, so that size comes from the population prior, or from a dept
 depth is the hand's size in the image against its known size, read from all 21 keypoints at once.
 
     fit_hand
-      1. start every frame from the rigid palm's pose (IPPE on the five palm keypoints; of the two poses a planar
-         palm allows, the one nearer the rotation MediaPipe's 3D landmarks show) and a relaxed hand
-      2. solve all frames in one scipy.optimize.least_squares problem: reprojection residuals in units of the
-         hand's size in the image, a robust loss (ROBUST_SCALE) so that one misplaced landmark cannot tilt the
-         hand, and a weak pull toward the relaxed pose; frames share no unknowns, so the Jacobian is block-diagonal
-         and finite differences cost one residual evaluation per unknown of one frame
-      3. warm starts: a frame that fits poorly is solved again from its neighbours' solutions (a forward and a
-         backward pass over the video) and from the palm's other pose, keeping the best
+      1. start every frame from the relaxed hand posed rigidly on all 21 keypoints (SQPnP) and from its rigid
+         palm posed on the five palm keypoints (IPPE; of the two poses a planar palm allows, the one nearer the
+         rotation MediaPipe's 3D landmarks show)
+      2. solve all frames at once (_Frames.solve: Levenberg-Marquardt, vectorised over the frames, which share no
+         unknowns): reprojection residuals in units of the hand's size in the image, a robust loss (ROBUST_SCALE)
+         so that one misplaced landmark cannot tilt the hand, and a weak pull toward the relaxed pose; the
+         Jacobian by forward differences, every unknown of every frame in one evaluation of the model
+      3. warm starts: a frame that fits poorly is solved again from its neighbours' solutions (forward and
+         backward) and from the palm's other pose, keeping the best
       4. a frame is measured when the model explains its keypoints (MEASURED_MAX_RESIDUAL)
 
 Camera frame: OpenCV axes, meters. Residuals and the hand's image size are in pixels of the track's frames.
@@ -24,7 +25,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from services.extractor import hand_skeleton as skeleton
@@ -55,8 +55,19 @@ MEASURED_MAX_RESIDUAL = 0.06
 frames) is not explained by one hand and is left to temporal completion."""
 WARM_START_RESIDUAL = 0.03
 """Frames fitted worse than this (hand lengths in the image) are solved again from other starting points."""
-MAX_EVALUATIONS = 25
-"""Residual evaluations per solve: the fit has converged to well under a pixel by then on the stub's videos."""
+WARM_START_PASSES = 1
+"""Passes of warm starts from the neighbouring frames' solutions over the frames still fitted poorly (a second
+pass changed no figure on the stub's videos)."""
+MAX_ITERATIONS = 10
+"""Levenberg-Marquardt steps per solve at most: on the stub's videos 30 (and a tighter CONVERGED_GAIN) changed
+the median residual by under 0.05 px and the wrist position by under 1 mm, at twice the time."""
+INITIAL_DAMPING = 1e-3
+"""Levenberg-Marquardt damping at the start, relative to the normal equations' diagonal (Marquardt's scaling,
+which makes the steps independent of the unknowns' units)."""
+MAX_DAMPING = 1e8
+"""A frame whose damping grew this large finds no step that lowers its cost: it has converged."""
+CONVERGED_GAIN = 1e-3
+"""A step that lowers the cost by less than this share of it ends the frame's solve."""
 FD_STEP = 1e-6
 """Forward-difference step of the Jacobian, relative to an unknown's magnitude (at least 1: radians, meters)."""
 MIN_DEPTH_M = 0.05
@@ -95,76 +106,132 @@ class HandFit:
 
 
 @dataclass(frozen=True)
-class _Frame:
-    """One frame to fit: its keypoints (21, 2) in pixels, the intrinsics, the hand's size and side."""
+class _Frames:
+    """Frames fitted together: their keypoints (B, 21, 2) in pixels, the intrinsics, the hand's size and side."""
 
     uv: np.ndarray
     k: np.ndarray
     hand_length_m: float
     left: bool
-    image_length: float
-    """The hand's length in the image at the starting pose, pixels: the residuals' unit."""
+    image_length: np.ndarray
+    """(B,) the hand's length in the image at each frame's starting pose, pixels: the residuals' unit."""
+
+    def take(self, index: np.ndarray) -> "_Frames":
+        return _Frames(self.uv[index], self.k, self.hand_length_m, self.left, self.image_length[index])
 
     def points(self, x: np.ndarray) -> np.ndarray:
-        """(M, 21, 3) camera-frame keypoints for unknowns x (M, UNKNOWNS)."""
-        local = skeleton.keypoints(x[:, POSE:], self.hand_length_m, self.left)
-        return local @ Rotation.from_rotvec(x[:, :3]).as_matrix().transpose(0, 2, 1) + x[:, None, 3:6]
+        """(B, M, 21, 3) camera-frame keypoints for unknowns x (B, M, UNKNOWNS)."""
+        local = skeleton.keypoints(x[..., POSE:], self.hand_length_m, self.left)
+        turn = Rotation.from_rotvec(x[..., :3].reshape(-1, 3)).as_matrix().reshape(*x.shape[:-1], 3, 3)
+        return local @ np.swapaxes(turn, -1, -2) + x[..., None, 3:6]
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        return points[..., :2] / np.maximum(points[..., 2:], 1e-3) * self.focal + self.centre
-
-    @property
-    def focal(self) -> np.ndarray:
-        return np.diag(self.k)[:2]
-
-    @property
-    def centre(self) -> np.ndarray:
-        return self.k[:2, 2]
+        return points[..., :2] / np.maximum(points[..., 2:], 1e-3) * np.diag(self.k)[:2] + self.k[:2, 2]
 
     def rows(self, x: np.ndarray) -> np.ndarray:
-        """(M, 42 + ANGLES) residuals of unknowns x (M, UNKNOWNS): reprojection errors over the hand's length in
-        the image, then the weak pull toward the relaxed pose."""
-        error = (self.project(self.points(x)) - self.uv) * (KEYPOINT_WEIGHTS[:, None] / self.image_length)
-        return np.concatenate([error.reshape(len(x), -1), PRIOR_WEIGHT * (x[:, POSE:] - skeleton.REST)], axis=1)
+        """(B, M, 42 + ANGLES) residuals of unknowns x (B, M, UNKNOWNS): reprojection errors over the hand's length
+        in the image, then the weak pull toward the relaxed pose."""
+        scale = KEYPOINT_WEIGHTS[:, None] / self.image_length[:, None, None, None]
+        error = (self.project(self.points(x)) - self.uv[:, None]) * scale
+        return np.concatenate([error.reshape(*x.shape[:2], -1), PRIOR_WEIGHT * (x[..., POSE:] - skeleton.REST)], -1)
 
-    def residuals(self, x: np.ndarray) -> np.ndarray:
-        return self.rows(x[None])[0]
-
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """(42 + ANGLES, UNKNOWNS) by forward differences, every unknown in one vectorised evaluation."""
-        step = FD_STEP * np.maximum(1.0, np.abs(x))
-        step = np.where(x + step > _UPPER, -step, step)
-        shifted = np.repeat(x[None], UNKNOWNS + 1, axis=0)
-        shifted[np.arange(UNKNOWNS), np.arange(UNKNOWNS)] += step
-        rows = self.rows(shifted)
-        return ((rows[:-1] - rows[-1]) / step[:, None]).T
-
-    def rms_px(self, x: np.ndarray) -> float:
-        """RMS reprojection residual of unknowns x (UNKNOWNS,), pixels."""
-        return float(np.sqrt(np.mean(np.sum((self.project(self.points(x[None]))[0] - self.uv) ** 2, axis=-1))))
-
-    def relative(self, x: np.ndarray) -> float:
-        """RMS reprojection residual over the hand's length in the image at the solution's depth."""
-        return self.rms_px(x) / float(_image_length(x[None], self.k, self.hand_length_m)[0])
-
-    def solve(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
-        """The solution from x0 (UNKNOWNS,) and its robust cost (what least_squares minimises)."""
-        start = np.clip(x0, _LOWER + 1e-9, _UPPER - 1e-9)
-        result = least_squares(
-            self.residuals,
-            start,
-            jac=self.jacobian,
-            bounds=(_LOWER, _UPPER),
-            loss=LOSS,
-            f_scale=ROBUST_SCALE,
-            x_scale="jac",
-            method="trf",
-            tr_solver="exact",
-            xtol=1e-5,
-            ftol=1e-5,
-            max_nfev=MAX_EVALUATIONS,
+    def linearise(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals (B, R) at unknowns x (B, UNKNOWNS) and their Jacobian (B, R, UNKNOWNS), the rotation's columns
+        for a turn applied after the frame's rotation (the step _step takes). The pose's columns are exact (a turn
+        and a shift of the posed keypoints through the pinhole's derivative), the joint angles' by forward
+        differences, all of them in one vectorised evaluation of the hand."""
+        count = len(x)
+        angles = x[:, POSE:]
+        step = FD_STEP * np.maximum(1.0, np.abs(angles))
+        step = np.where(angles + step > skeleton.UPPER, -step, step)
+        shifted = np.repeat(angles[:, None], skeleton.ANGLES + 1, axis=1)
+        shifted[:, np.arange(skeleton.ANGLES), np.arange(skeleton.ANGLES)] += step
+        turn = Rotation.from_rotvec(x[:, :3]).as_matrix()
+        local = skeleton.keypoints(shifted, self.hand_length_m, self.left)
+        points = local @ turn[:, None].swapaxes(-1, -2) + x[:, None, None, 3:6]
+        uv = self.project(points)
+        scale = (KEYPOINT_WEIGHTS[:, None] / self.image_length[:, None, None])[:, :, :, None]
+        here, posed = uv[:, -1], points[:, -1]
+        residual = np.concatenate(
+            [((here - self.uv) * scale[..., 0]).reshape(count, -1), PRIOR_WEIGHT * (angles - skeleton.REST)], axis=1
         )
-        return result.x, float(result.cost)
+        jacobian = np.zeros((count, residual.shape[1], UNKNOWNS))
+        # d(u, v)/dp of the pinhole at each posed keypoint (B, 21, 2, 3), in residual units.
+        z = np.maximum(posed[..., 2], 1e-3)
+        focal = np.diag(self.k)[:2]
+        pinhole = np.zeros((count, 21, 2, 3))
+        pinhole[..., 0, 0], pinhole[..., 1, 1] = focal[0] / z, focal[1] / z
+        pinhole[..., :, 2] = -(here - self.k[:2, 2]) / z[..., None]
+        pinhole *= scale
+        arm = posed - x[:, None, 3:6]
+        cross = np.zeros((count, 21, 3, 3))
+        cross[..., 0, 1], cross[..., 0, 2], cross[..., 1, 2] = arm[..., 2], -arm[..., 1], arm[..., 0]
+        cross[..., 1, 0], cross[..., 2, 0], cross[..., 2, 1] = -arm[..., 2], arm[..., 1], -arm[..., 0]
+        reprojection = 2 * 21
+        jacobian[:, :reprojection, :3] = (pinhole @ cross).reshape(count, reprojection, 3)
+        jacobian[:, :reprojection, 3:6] = pinhole.reshape(count, reprojection, 3)
+        finite = (uv[:, :-1] - here[:, None]) * scale[:, None, ..., 0] / step[:, :, None, None]
+        jacobian[:, :reprojection, POSE:] = finite.reshape(count, skeleton.ANGLES, reprojection).swapaxes(1, 2)
+        jacobian[:, reprojection:, POSE:] = PRIOR_WEIGHT * np.eye(skeleton.ANGLES)
+        return residual, jacobian
+
+    def rms_px(self, x: np.ndarray) -> np.ndarray:
+        """(B,) RMS reprojection residual of unknowns x (B, UNKNOWNS), pixels."""
+        error = self.project(self.points(x[:, None]))[:, 0] - self.uv
+        return np.sqrt(np.mean(np.sum(error**2, axis=-1), axis=-1))
+
+    def relative(self, x: np.ndarray) -> np.ndarray:
+        """(B,) RMS reprojection residual over the hand's length in the image at the solution's depth."""
+        return self.rms_px(x) / _image_length(x, self.k, self.hand_length_m)
+
+    def solve(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Solutions (B, UNKNOWNS) from starts x0 (B, UNKNOWNS) and their robust costs (B,).
+
+        Levenberg-Marquardt on the robust cost, every frame at once: each step solves the normal equations
+        reweighted by the loss (iteratively reweighted least squares), damped by each frame's own factor, and is
+        kept only where it lowers that frame's cost; unknowns leaving their bounds are clipped back."""
+        x = np.clip(x0, _LOWER, _UPPER)
+        residual, jacobian = self.linearise(x)
+        cost = _robust_cost(residual)
+        damping = np.full(len(x), INITIAL_DAMPING)
+        active = np.flatnonzero(np.isfinite(cost))
+        for _ in range(MAX_ITERATIONS):
+            if not len(active):
+                break
+            r, j = residual[active], jacobian[active]
+            weight = 1.0 / (1.0 + (r / ROBUST_SCALE) ** 2)
+            weighted = j * weight[..., None]
+            normal = weighted.swapaxes(1, 2) @ j
+            gradient = np.einsum("bri,br->bi", weighted, r)
+            diagonal = np.einsum("bii->bi", normal) + 1e-12
+            step = np.linalg.solve(
+                normal + (damping[active, None, None] * diagonal[:, :, None]) * np.eye(UNKNOWNS), -gradient[..., None]
+            )
+            trial = _step(x[active], step[..., 0])
+            trial_cost = _robust_cost(self.take(active).rows(trial[:, None])[:, 0])
+            better = trial_cost < cost[active]
+            gain = (cost[active] - trial_cost) / np.maximum(cost[active], 1e-30)
+            kept = active[better]
+            x[kept], cost[kept] = trial[better], trial_cost[better]
+            damping[active] = np.where(better, damping[active] / 3.0, damping[active] * 4.0)
+            if len(kept):
+                residual[kept], jacobian[kept] = self.take(kept).linearise(x[kept])
+            done = (better & (gain < CONVERGED_GAIN)) | (damping[active] > MAX_DAMPING)
+            active = active[~done]
+        return x, cost
+
+
+def _step(x: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Unknowns x (B, UNKNOWNS) moved by `step` (B, UNKNOWNS): the rotation turned by step[:, :3] (a rotation
+    vector in the camera frame, applied after it), the rest added, the joint angles clipped to their limits."""
+    out = np.clip(x + step, _LOWER, _UPPER)
+    out[:, :3] = (Rotation.from_rotvec(step[:, :3]) * Rotation.from_rotvec(x[:, :3])).as_rotvec()
+    return out
+
+
+def _robust_cost(residual: np.ndarray) -> np.ndarray:
+    """(B,) the Cauchy cost of residuals (B, R): what least_squares(loss="cauchy", f_scale=ROBUST_SCALE) minimises."""
+    return 0.5 * ROBUST_SCALE**2 * np.sum(np.log1p((residual / ROBUST_SCALE) ** 2), axis=-1)
 
 
 _LOWER = np.r_[np.full(POSE, -np.inf), skeleton.LOWER]
@@ -188,56 +255,60 @@ def fit_hand(
     out_relative = np.full(count, np.nan)
     out_rms = np.full(count, np.nan)
     measured = np.zeros(count, bool)
-    rest = skeleton.keypoints(skeleton.REST, hand_length_m, left)
-    palm = palm_frame(rest)
-    solutions: dict[int, tuple[np.ndarray, float]] = {}
-    frames: dict[int, _Frame] = {}
-    for i in np.flatnonzero(detected).tolist():
-        starts = _palm_starts(rest, uv[i], world[i], k)
-        frame = _Frame(
-            np.ascontiguousarray(uv[i]),
-            k,
-            hand_length_m,
-            left,
-            float(_image_length(starts[0][None], k, hand_length_m)[0]),
+    index = np.flatnonzero(detected)
+    if len(index):
+        rest = skeleton.keypoints(skeleton.REST, hand_length_m, left)
+        seen = [_mediapipe_turn(uv[i], world[i], k) for i in index]
+        starts = np.array(
+            [[_rigid_start(rest, uv[i], k), *_palm_starts(rest, uv[i], world[i], k, s)] for i, s in zip(index, seen)]
         )
-        frames[i] = frame
-        # Warm start from the previous frame's solution. The first frame of a run, and a frame the warm start fits
-        # poorly (the hand turned or moved fast, or the previous frame was wrong), start also from the whole relaxed
-        # hand posed rigidly on all 21 keypoints, which one misplaced palm keypoint cannot tilt, and from both of
-        # the palm's poses.
-        solutions[i] = _best(
-            frame, [solutions[i - 1][0]] if i - 1 in solutions else [_rigid_start(rest, uv[i], k), *starts]
+        frames = _Frames(
+            np.ascontiguousarray(uv[index]), k, hand_length_m, left, _image_length(starts[:, 1], k, hand_length_m)
         )
-        if frame.relative(solutions[i][0]) > WARM_START_RESIDUAL:
-            solutions[i] = _best(frame, [_rigid_start(rest, uv[i], k), *starts], solutions[i])
-    for i in sorted(solutions, reverse=True):
-        if i + 1 in solutions and frames[i].relative(solutions[i][0]) > WARM_START_RESIDUAL:
-            solutions[i] = _best(frames[i], [solutions[i + 1][0]], solutions[i])
-    for i, (x, _) in solutions.items():
-        points = frames[i].points(x[None])[0]
-        out_points[i] = points
-        out_rotations[i] = _midway(
-            Rotation.from_rotvec(x[:3]).as_matrix() @ palm, _mediapipe_turn(uv[i], world[i], k) @ palm_frame(world[i])
-        )
-        out_angles[i] = x[POSE:]
-        out_rms[i] = frames[i].rms_px(x)
-        out_relative[i] = frames[i].relative(x)
-        measured[i] = out_relative[i] <= MEASURED_MAX_RESIDUAL and points[:, 2].min() > MIN_DEPTH_M
+        x = _fit(frames, starts)
+        points = frames.points(x[:, None])[:, 0]
+        out_points[index] = points
+        fitted = Rotation.from_rotvec(x[:, :3]) * Rotation.from_matrix(palm_frame(rest))
+        shown = Rotation.from_matrix(np.stack([s @ palm_frame(world[i]) for i, s in zip(index, seen)]))
+        out_rotations[index] = _midway(fitted, shown).as_matrix()
+        out_angles[index] = x[:, POSE:]
+        out_rms[index] = frames.rms_px(x)
+        out_relative[index] = frames.relative(x)
+        measured[index] = (out_relative[index] <= MEASURED_MAX_RESIDUAL) & (points[..., 2].min(axis=1) > MIN_DEPTH_M)
     return HandFit(out_points, out_rotations, out_angles, out_relative, out_rms, measured, hand_length_m)
 
 
+def _fit(frames: _Frames, starts: np.ndarray) -> np.ndarray:
+    """Solutions (B, UNKNOWNS) for the tracked frames in order, from their starting points (B, 3, UNKNOWNS): the
+    relaxed hand posed rigidly on all 21 keypoints, then the palm's two poses (_palm_starts).
+
+    Every frame is solved from the rigid pose, which one misplaced palm keypoint cannot tilt, and from the palm's
+    pose nearer MediaPipe's rotation. A frame fitted poorly (the hand turned, or a local minimum) is solved again
+    from its neighbours' solutions, a forward and a backward warm start, and from the palm's other pose; the
+    neighbours' improved solutions start the next pass (WARM_START_PASSES)."""
+    x, cost = _best(frames, [starts[:, 0], starts[:, 1]])
+    for attempt in range(WARM_START_PASSES):
+        poor = np.flatnonzero(frames.relative(x) > WARM_START_RESIDUAL)
+        if not len(poor):
+            break
+        tries = [x[np.maximum(poor - 1, 0)], x[np.minimum(poor + 1, len(x) - 1)]]
+        solved = _best(frames.take(poor), tries + ([starts[poor, 2]] if attempt == 0 else []), (x[poor], cost[poor]))
+        x[poor], cost[poor] = solved
+    return x
+
+
 def _best(
-    frame: _Frame, starts: list[np.ndarray], incumbent: tuple[np.ndarray, float] | None = None
-) -> tuple[np.ndarray, float]:
-    """The lowest-cost solution from `starts`, or `incumbent` (solution, cost) when none beats it."""
-    best = incumbent
+    frames: _Frames, starts: list[np.ndarray], incumbent: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the lowest-cost solution (B, UNKNOWNS) from the starting points `starts` (each (B, UNKNOWNS)),
+    or the incumbent's (solutions, costs) where none beats it; and its cost (B,)."""
+    best_x, best_cost = incumbent if incumbent is not None else frames.solve(starts.pop(0))
+    best_x, best_cost = best_x.copy(), best_cost.copy()
     for start in starts:
-        solved = frame.solve(start)
-        if best is None or solved[1] < best[1]:
-            best = solved
-    assert best is not None
-    return best
+        x, cost = frames.solve(start)
+        better = cost < best_cost
+        best_x[better], best_cost[better] = x[better], cost[better]
+    return best_x, best_cost
 
 
 def _image_length(x: np.ndarray, k: np.ndarray, hand_length_m: float) -> np.ndarray:
@@ -245,13 +316,16 @@ def _image_length(x: np.ndarray, k: np.ndarray, hand_length_m: float) -> np.ndar
     return float(np.mean(np.diag(k)[:2])) * hand_length_m / np.maximum(x[:, 5], MIN_DEPTH_M)
 
 
-def _palm_starts(rest: np.ndarray, uv: np.ndarray, world: np.ndarray, k: np.ndarray) -> list[np.ndarray]:
+def _palm_starts(
+    rest: np.ndarray, uv: np.ndarray, world: np.ndarray, k: np.ndarray, turn: np.ndarray
+) -> list[np.ndarray]:
     """Two starting points (UNKNOWNS,) for one frame: the relaxed hand with its rigid palm posed on the five
-    palm keypoints by IPPE, first the pose nearer the rotation MediaPipe's 3D landmarks show, then the other."""
+    palm keypoints by IPPE, first the pose nearer the rotation MediaPipe's 3D landmarks show (world (21, 3)
+    turned into the camera by `turn`, _mediapipe_turn), then the other."""
     model = np.ascontiguousarray(rest[PALM])
     palm_uv = np.ascontiguousarray(uv[PALM])
     _, rvecs, tvecs, _ = cv2.solvePnPGeneric(model, palm_uv, k, None, flags=cv2.SOLVEPNP_IPPE)
-    seen = _mediapipe_turn(uv, world, k) @ _kabsch(model, world[PALM])
+    seen = turn @ _kabsch(model, world[PALM])
     turns = [np.linalg.norm(cv2.Rodrigues(cv2.Rodrigues(r)[0] @ seen.T)[0]) for r in rvecs]
     return [np.r_[rvecs[j].ravel(), tvecs[j].ravel(), skeleton.REST] for j in np.argsort(turns)]
 
@@ -263,12 +337,12 @@ def _rigid_start(rest: np.ndarray, uv: np.ndarray, k: np.ndarray) -> np.ndarray:
     return np.r_[rvec.ravel(), tvec.ravel(), skeleton.REST]
 
 
-def _midway(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation (3, 3) halfway between rotations a and b. The fitted palm's rotation suffers from the 2D
-    keypoints' noise and biases, MediaPipe's from its squashed 3D palm; on the stub planner's videos their errors
-    were largely independent (the first extractor's palm fit and MediaPipe: per frame, median 15.6 and 17.6
-    degrees, halfway between them 11.6), so neither is preferred."""
-    return Rotation.from_matrix(np.stack([a, b])).mean().as_matrix()
+def _midway(a: Rotation, b: Rotation) -> Rotation:
+    """The rotations halfway (on the geodesic) between rotations a and b, frame by frame. The fitted palm's
+    rotation suffers from the 2D keypoints' noise and biases, MediaPipe's from its squashed 3D palm; on the stub
+    planner's videos their errors were largely independent (the first extractor's palm fit and MediaPipe: per
+    frame, median 15.6 and 17.6 degrees, halfway between them 11.6), so neither is preferred."""
+    return a * Rotation.from_rotvec(0.5 * (a.inv() * b).as_rotvec())
 
 
 def _mediapipe_turn(uv: np.ndarray, world: np.ndarray, k: np.ndarray) -> np.ndarray:
