@@ -77,23 +77,27 @@ def report(name: str, f: Figures, displacement_bound: str, full: bool) -> None:
 
 
 def speed(extractor: Extractor, stage: StubStage, name: str) -> None:
-    best, mediapipe_ms = float("inf"), float("inf")
+    best, best_cpu, mediapipe_ms = float("inf"), float("inf"), float("inf")
     for _ in range(SPEED_RUNS):
-        # Extractor.extract's own steps, timed around the MediaPipe share it records.
-        started = time.perf_counter()
+        # Extractor.extract's own steps, timed around the MediaPipe share it records. CPU time (of every thread of
+        # the process, all on the one core) beside wall time: on a machine busy with other work, the wall time
+        # counts the waits for the core as well.
+        started, started_cpu = time.perf_counter(), time.process_time()
         frames = decode_frames(stage.video)
         obs = extractor.observe(frames, stage.truth.fps, "right")
         doc = extractor.reconstruct(obs, stage.truth.intrinsics, "request")
-        elapsed = time.perf_counter() - started
+        elapsed, cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        best_cpu = min(best_cpu, cpu)
         if elapsed < best:
             best, mediapipe_ms = elapsed, 1000 * obs.track.landmarker_s / doc.frame_count
     print(
         f"extractor speed, one core, one {doc.frame_count}-frame {doc.width}x{doc.height} {name} stage (best of "
-        f"{SPEED_RUNS}):"
+        f"{SPEED_RUNS}; load average {os.getloadavg()[0]:.1f}):"
     )
     row("whole extraction", doc.frame_count / best, "frames/s", ">= 30")
     row("whole extraction per frame", 1000 * best / doc.frame_count, "ms")
     row("of which MediaPipe per frame", mediapipe_ms, "ms")
+    row("whole extraction, CPU time", doc.frame_count / best_cpu, "frames/s", ">= 30")
 
 
 def videos(make: Callable[[int, bool], list[StubStage]], seeds: int) -> list[StubStage]:

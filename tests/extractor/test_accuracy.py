@@ -4,7 +4,8 @@ Every stage is observed once (conftest) and reconstructed with its true intrinsi
 frame's depth. Frame shares are over the frames where the hand is fully in view; errors are pooled over every
 frame of every stage of one hand (and size), then the median is taken. bench/bench_extractor.py prints the same
 figures over 20 videos per hand. A bound the extractor does not reach yet is an expected failure (strict: the
-test turns red once it is reached, so that the mark goes), never a looser bound.
+test turns red once it is reached, so that the mark goes) whose reason is the figure the subset reached, never a
+looser bound.
 """
 
 import pytest
@@ -16,12 +17,16 @@ from tests.extractor.conftest import TrackedStage
 
 HANDS = ["stub", "p50"]
 SIZES = ["p5", "p95"]
-NOT_YET = pytest.mark.xfail(strict=True, reason="not reached yet: see the README's extractor figures")
 
 
-def cases(names: list[str], not_yet: set[str]) -> list:
-    """Parameters `names`, those in `not_yet` marked as expected (strict) failures."""
-    return [pytest.param(n, marks=NOT_YET) if n in not_yet else n for n in names]
+def cases(names: list[str], not_yet: dict[str, str]) -> list:
+    """Parameters `names`, those in `not_yet` marked as strict expected failures, the figure reached as reason."""
+    return [
+        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=f"not reached yet: {not_yet[n]} on the subset"))
+        if n in not_yet
+        else n
+        for n in names
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -46,39 +51,41 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3%, measured 84.2%"}))
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     results: dict[str, Figures], hand: str
 ) -> None:
     assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "16.3 deg"}))
 def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].rotation_deg <= 15.0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub", "p50"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "3.4 cm", "p50": "5.6 cm"}))
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub", "p50"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "5.4 cm", "p50": "4.4 cm"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
 
-@pytest.mark.parametrize("size", cases(SIZES, {"p5", "p95"}))
+@pytest.mark.parametrize("size", cases(SIZES, {"p5": "4.0 cm", "p95": "4.1 cm"}))
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
     assert results[size].displacement_m <= 0.02
 
 
-@pytest.mark.parametrize("hand", cases(HANDS + SIZES, {"stub", "p50", "p5", "p95"}))
+@pytest.mark.parametrize(
+    "hand", cases(HANDS + SIZES, {"stub": "3.2 cm", "p50": "3.7 cm", "p5": "1.9 cm", "p95": "4.2 cm"})
+)
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "3 of 4 events within 1 frame, 1 missed"}))
 def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], hand: str) -> None:
     offsets = results[hand].event_offsets
     assert len(offsets) >= 4
@@ -86,6 +93,6 @@ def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], 
     assert results[hand].extra_events == 0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50"}))
+@pytest.mark.parametrize("hand", HANDS)
 def test_robot_fingertip_directions_within_15_degrees_of_the_human(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].fingertip_deg <= 15.0
