@@ -111,14 +111,9 @@ class S3Store(Store):
             self.client.upload_fileobj(
                 io.BytesIO(data), self.bucket, key, ExtraArgs={"ContentType": content_type(name)}, Config=self.transfer
             )
-        except ClientError as error:
+        except ClientError as error:  # a quota: the job fails with 507, as on a full disk
             if _code(error) in OUT_OF_SPACE:
                 raise InsufficientStorage(f"the S3 store refused {name} ({_code(error)})") from error
-            raise
-        except Exception as error:  # s3transfer wraps the ClientError of a failed upload
-            cause = error.__cause__ or error.__context__
-            if isinstance(cause, ClientError) and _code(cause) in OUT_OF_SPACE:
-                raise InsufficientStorage(f"the S3 store refused {name} ({_code(cause)})") from error
             raise
 
     def _get(self, plan_id: str, name: str, **kwargs: str) -> dict[str, Any]:

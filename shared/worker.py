@@ -132,8 +132,8 @@ def reap(worker: HeartbeatWorker) -> None:
     before starting (RQ's intermediate queue; those wait a minute there first)."""
     with worker.reaping():
         for q in worker.queues:
-            # The failure callback of a job abandoned for good runs here, off the main thread: its time limit must
-            # not use SIGALRM.
+            # A job's RQ failure callback, should it have one, runs here, off the main thread: its time limit must
+            # not use SIGALRM. The plan record learns of the abandoned job from the worker's handler.
             StartedJobRegistry(queue=q, death_penalty_class=TimerDeathPenalty).cleanup(
                 exception_handlers=[worker.record_failure]
             )
