@@ -41,7 +41,13 @@ def test_lvp_serve_restarts_a_killed_worker_and_its_plan_succeeds(settings: Sett
     port, log = free_port(), tmp_path / "serve.log"
     env = {**os.environ, **settings_env(settings), "LVP_HEARTBEAT_TTL_S": "3", "LVP_JOB_RETRIES": "2"}
     with open(log, "w") as out:
-        serve = subprocess.Popen([sys.executable, "-m", "cli.main", "serve", "--port", str(port)], env=env, stderr=out)
+        # A session of its own, so that a failed test can stop the services with it (they would outlive a SIGKILL).
+        serve = subprocess.Popen(
+            [sys.executable, "-m", "cli.main", "serve", "--port", str(port)],
+            env=env,
+            stderr=out,
+            start_new_session=True,
+        )
     url = f"http://127.0.0.1:{port}"
     try:
         wait_ready(url, serve)
@@ -61,7 +67,7 @@ def test_lvp_serve_restarts_a_killed_worker_and_its_plan_succeeds(settings: Sett
         assert serve.wait(30) == 0
     finally:
         if serve.poll() is None:
-            serve.kill()
+            os.killpg(serve.pid, signal.SIGKILL)
             serve.wait()
 
 
