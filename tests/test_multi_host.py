@@ -51,10 +51,6 @@ WORKERS = {
 def unavailable() -> str | None:
     if reason := netns_unavailable():
         return reason
-    try:
-        import shared.s3_store  # noqa: F401
-    except ImportError:
-        return "no S3 store in this checkout yet (branch ctx brings shared/s3_store.py)"
     if shutil.which("redis-server") is None:
         return "redis-server is not installed"
     if shutil.which("radosgw") is None and os.geteuid() != 0:
