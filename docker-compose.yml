@@ -22,9 +22,10 @@ x-build: &build
   args:
     BASE_IMAGE: ${BASE_IMAGE:-python:3.11-slim}
 
+# A check starts a Python process: on a busy machine that alone took several seconds, so the timeout is generous.
 x-check: &check
-  interval: 5s
-  timeout: 10s
+  interval: 10s
+  timeout: 30s
   retries: 3
 
 x-service: &service

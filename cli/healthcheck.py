@@ -4,7 +4,7 @@
     lvp healthcheck worker QUEUE      a worker of QUEUE on this host is registered in Redis and its process is alive
 
 Exit status 0 healthy, 1 not (one line says why). The images run it as `python -m cli.healthcheck ...`: this
-module imports only the settings, redis and rq, so that a check every few seconds stays cheap.
+module imports only the settings, redis and rq (not the schemas: a check on a busy machine must start in seconds).
 
 A worker is registered while it heartbeats: RQ refreshes its key in Redis (a TTL of RQ's worker TTL) from its
 dequeue loop and, while a job runs, from the heartbeat thread of shared.worker; a worker that stops heartbeating
@@ -23,7 +23,6 @@ from redis import Redis
 from redis.exceptions import RedisError
 from rq import Queue, Worker
 
-from shared.queue import QUEUES
 from shared.settings import Settings, get_settings
 
 TIMEOUT_S = 3.0
@@ -76,13 +75,13 @@ def worker_problem(settings: Settings, queue_name: str) -> str | None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("process", choices=["gateway", "worker"], help="what to check")
-    parser.add_argument("queue", nargs="?", choices=QUEUES, help="with worker: its queue")
+    parser.add_argument("queue", nargs="?", help="with worker: its queue (planner, extractor, executor)")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     if args.process == "worker" and not args.queue:
-        print(f"lvp healthcheck: worker needs its queue: {', '.join(QUEUES)}", file=sys.stderr)
+        print("lvp healthcheck: worker needs its queue (planner, extractor, executor)", file=sys.stderr)
         return 2
     settings = get_settings()
     problem = gateway_problem(settings) if args.process == "gateway" else worker_problem(settings, args.queue)
