@@ -32,9 +32,10 @@ x-s3-keys: &s3-keys
   AWS_ACCESS_KEY_ID: ${AWS_ACCESS_KEY_ID:-lvp-compose}
   AWS_SECRET_ACCESS_KEY: ${AWS_SECRET_ACCESS_KEY:-lvp-compose-secret}
 
+# A check starts a Python process: on a busy machine that alone took several seconds, so the timeout is generous.
 x-check: &check
-  interval: 5s
-  timeout: 10s
+  interval: 10s
+  timeout: 30s
   retries: 3
 
 x-service: &service
