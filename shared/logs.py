@@ -20,6 +20,7 @@ import os
 import re
 import sys
 import threading
+from contextlib import suppress
 from datetime import UTC, datetime
 from typing import Any, Literal
 
@@ -95,7 +96,9 @@ def drop_native_noise() -> None:
         with os.fdopen(read_end, "rb") as lines:
             for line in lines:
                 if not NATIVE_NOISE.match(line):
-                    os.write(original, line)
+                    # The reader gone (a closed terminal): go on draining, lest writers block on a full pipe.
+                    with suppress(OSError):
+                        os.write(original, line)
 
     thread = threading.Thread(target=forward, name="lvp-stderr-filter", daemon=True)
     thread.start()
