@@ -12,6 +12,7 @@ import http.client
 import logging
 import socket
 import ssl
+from urllib.parse import urlsplit
 
 from redis import Redis
 from rq import get_current_job
@@ -83,7 +84,11 @@ def _attempt() -> tuple[int, int]:
 def send(delivery: Delivery, redis: Redis, settings: Settings) -> str:
     """One attempt at `delivery`: 'delivered' or 'refused'; DeliveryFailed for RQ to retry."""
     attempt, attempts = _attempt()
-    where = f"webhook {delivery.id} ({delivery.event}) to {delivery.url}, attempt {attempt} of {attempts}"
+    # The origin only: a webhook URL's path or query often holds a token of its own.
+    parts = urlsplit(delivery.url)
+    where = (
+        f"webhook {delivery.id} ({delivery.event}) to {parts.scheme}://{parts.netloc}, attempt {attempt} of {attempts}"
+    )
     try:
         target = resolve(delivery.url, settings.webhook_allow_private)
     except UnsafeWebhookTarget as refused:
