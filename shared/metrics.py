@@ -36,11 +36,25 @@ log = logging.getLogger("lvp.metrics")
 COUNTS = "lvp:metrics:counts"
 """Redis hash of the deployment's event counters: field `<name> <labels as JSON>`, value the count."""
 
-COUNTERS = {
-    "lvp_job_retries": "Job attempts that failed or lost their worker and were queued again.",
-    "lvp_job_worker_lost": "Jobs failed because their worker stopped heartbeating and no retry was left.",
-    "lvp_job_time_limit": "Jobs failed for running past their time limit.",
+COUNTERS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "lvp_job_retries": ("Job attempts that failed or lost their worker and were queued again.", ("queue",)),
+    "lvp_job_worker_lost": ("Jobs failed because their worker stopped heartbeating and no retry was left.", ("queue",)),
+    "lvp_job_time_limit": ("Jobs failed for running past their time limit.", ("queue",)),
+    "lvp_webhook_attempts": ("Webhook delivery attempts by outcome: delivered, failed, refused.", ("outcome",)),
 }
+"""Each event counter's help text and labels."""
+
+
+def counted(redis: Redis, name: str) -> dict[tuple[str, ...], int]:
+    """The counts of event counter `name` so far, by its labels' values (in COUNTERS' order)."""
+    raw: dict[bytes, bytes] = redis.hgetall(COUNTS)  # type: ignore[assignment]  # the sync client answers a dict
+    found: dict[tuple[str, ...], int] = {}
+    for field, value in raw.items():
+        field_name, _, labels_json = field.decode().partition(" ")
+        if field_name == name:
+            labels: dict[str, str] = json.loads(labels_json)
+            found[tuple(labels[k] for k in COUNTERS[name][1])] = int(value)
+    return found
 
 
 def count(redis: Redis, name: str, **labels: str) -> None:
@@ -58,18 +72,11 @@ class RedisCounters(Collector):
         self.redis = redis
 
     def collect(self) -> Iterable[Metric]:
-        raw: dict[bytes, bytes] = self.redis.hgetall(COUNTS)  # type: ignore[assignment]  # the sync client answers a dict
-        families: dict[str, CounterMetricFamily] = {}
-        for field, value in sorted(raw.items()):
-            name, _, labels_json = field.decode().partition(" ")
-            if name not in COUNTERS:
-                continue
-            labels: dict[str, str] = json.loads(labels_json)
-            family = families.get(name) or CounterMetricFamily(name, COUNTERS[name], labels=sorted(labels))
-            families[name] = family
-            family.add_metric([labels[k] for k in sorted(labels)], int(value))
-        for name, help_text in COUNTERS.items():
-            yield families.get(name) or CounterMetricFamily(name, help_text, labels=["queue"])
+        for name, (help_text, label_names) in COUNTERS.items():
+            family = CounterMetricFamily(name, help_text, labels=list(label_names))
+            for values, value in sorted(counted(self.redis, name).items()):
+                family.add_metric(list(values), value)
+            yield family
 
 
 def job_kind(job_name: str) -> str:

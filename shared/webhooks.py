@@ -14,6 +14,7 @@ from redis import Redis
 from redis.exceptions import RedisError
 from rq import Retry
 
+from shared.metrics import count, counted
 from shared.plan_view import plan_json
 from shared.queue import WEBHOOK_QUEUE, queue
 from shared.records import PlanRecord, PlanRecords
@@ -25,8 +26,6 @@ from shared.webhook_signing import new_secret
 log = logging.getLogger("lvp.webhooks")
 
 DELIVER_JOB = "services.gateway.webhook_delivery.deliver"
-ATTEMPTS_KEY = "lvp:webhook-attempts"
-"""Hash: delivery attempts by outcome (delivered, failed, refused), for the metrics."""
 
 
 class Delivery(Contract):
@@ -66,13 +65,12 @@ def retry_intervals(base_s: int, window_s: int) -> list[int]:
 
 
 def count_attempt(redis: Redis, outcome: str) -> None:
-    redis.hincrby(ATTEMPTS_KEY, outcome, 1)
+    count(redis, "lvp_webhook_attempts", outcome=outcome)
 
 
 def attempt_counts(redis: Redis) -> dict[str, int]:
     """Delivery attempts so far by outcome: delivered, failed (to be retried or given up), refused."""
-    raw = redis.hgetall(ATTEMPTS_KEY)
-    return {(k.decode() if isinstance(k, bytes) else k): int(v) for k, v in raw.items()}
+    return {outcome: n for (outcome,), n in counted(redis, "lvp_webhook_attempts").items()}
 
 
 def _group(spec: PlanSpec, job: JobRef) -> tuple[str, list[str]]:

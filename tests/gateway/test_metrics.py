@@ -82,10 +82,12 @@ def test_event_counters_written_by_workers_are_exposed(gateway: Gateway, redis: 
     count(redis, "lvp_job_retries", queue="planner")
     count(redis, "lvp_job_retries", queue="planner")
     count(redis, "lvp_job_time_limit", queue="extractor")
+    count(redis, "lvp_webhook_attempts", outcome="failed")
     samples = scrape(gateway.url)
     assert value(samples, "lvp_job_retries_total", queue="planner") == 2
     assert value(samples, "lvp_job_time_limit_total", queue="extractor") == 1
     assert value(samples, "lvp_job_worker_lost_total", queue="planner") == 0
+    assert value(samples, "lvp_webhook_attempts_total", outcome="failed") == 1
 
 
 def test_metrics_key_is_required_when_set(settings: Settings) -> None:
