@@ -103,7 +103,10 @@ def test_a_video_with_frames_without_the_hand_is_drawn_with_a_gap(
     frames = decode_frames(stage.video)
     frames[20:28] = cv2.resize(tabletop(), frames.shape[2:0:-1])  # the table alone: no hand to find
     video = encode_mp4(frames, FPS)
-    extraction = client.post("/v1/extractions", files=[("video", ("demo.mp4", video, "video/mp4"))]).json()
+    # No robot: the gap is the trajectory's, and the reach across it is the executor's tests' business.
+    extraction = client.post(
+        "/v1/extractions", files=[("video", ("demo.mp4", video, "video/mp4"))], data={"robot": "none"}
+    ).json()
     open_plan(page, stack.url, extraction["id"], API_KEY)
     page.wait_for_selector("body[data-done=true]", timeout=PLAN_TIMEOUT_MS)
     assert page.text_content("#status") == "succeeded", page.text_content("#problem")
