@@ -72,6 +72,12 @@ FD_STEP = 1e-6
 """Forward-difference step of the Jacobian, relative to an unknown's magnitude (at least 1: radians, meters)."""
 MIN_DEPTH_M = 0.05
 """A fit that puts any keypoint nearer the camera than this is not a plausible hand."""
+MEDIAPIPE_TURN_WEIGHT = 0.3
+"""How far the wrist rotation goes from the fitted palm's toward the rotation MediaPipe's 3D landmarks show. Their
+errors are largely independent (the fitted palm's from the 2D keypoints' biases, MediaPipe's from its squashed 3D
+palm), so each is weighted by the inverse of its error's variance, measured on the stub's videos (seeds 0-7,
+median per frame: fitted 17.2 deg, MediaPipe 26.0 deg; 17.2^2 / (17.2^2 + 26.0^2) = 0.30). On those videos the
+blend's error is 13.1 deg (halfway, the weight before: 16.0); the weight was chosen on the stub alone."""
 
 
 @dataclass(frozen=True)
@@ -79,8 +85,8 @@ class HandFit:
     keypoints: np.ndarray
     """(T, 21, 3) camera frame, meters; NaN where the hand was not tracked."""
     rotations: np.ndarray
-    """(T, 3, 3) palm frame (shared.geometry.palm_frame) in the camera frame, midway between the fitted hand's
-    and MediaPipe's 3D landmarks' (_midway); NaN where not tracked."""
+    """(T, 3, 3) palm frame (shared.geometry.palm_frame) in the camera frame, blended from the fitted hand's
+    and MediaPipe's 3D landmarks' (MEDIAPIPE_TURN_WEIGHT); NaN where not tracked."""
     angles: np.ndarray
     """(T, ANGLES) joint angles, radians; NaN where not tracked."""
     residual: np.ndarray
@@ -270,7 +276,7 @@ def fit_hand(
         out_points[index] = points
         fitted = Rotation.from_rotvec(x[:, :3]) * Rotation.from_matrix(palm_frame(rest))
         shown = Rotation.from_matrix(np.stack([s @ palm_frame(world[i]) for i, s in zip(index, seen)]))
-        out_rotations[index] = _midway(fitted, shown).as_matrix()
+        out_rotations[index] = _blend(fitted, shown).as_matrix()
         out_angles[index] = x[:, POSE:]
         out_rms[index] = frames.rms_px(x)
         out_relative[index] = frames.relative(x)
@@ -337,12 +343,10 @@ def _rigid_start(rest: np.ndarray, uv: np.ndarray, k: np.ndarray) -> np.ndarray:
     return np.r_[rvec.ravel(), tvec.ravel(), skeleton.REST]
 
 
-def _midway(a: Rotation, b: Rotation) -> Rotation:
-    """The rotations halfway (on the geodesic) between rotations a and b, frame by frame. The fitted palm's
-    rotation suffers from the 2D keypoints' noise and biases, MediaPipe's from its squashed 3D palm; on the stub
-    planner's videos their errors were largely independent (the first extractor's palm fit and MediaPipe: per
-    frame, median 15.6 and 17.6 degrees, halfway between them 11.6), so neither is preferred."""
-    return a * Rotation.from_rotvec(0.5 * (a.inv() * b).as_rotvec())
+def _blend(fitted: Rotation, shown: Rotation) -> Rotation:
+    """The rotations MEDIAPIPE_TURN_WEIGHT of the way (on the geodesic) from the fitted palm's to MediaPipe's,
+    frame by frame."""
+    return fitted * Rotation.from_rotvec(MEDIAPIPE_TURN_WEIGHT * (fitted.inv() * shown).as_rotvec())
 
 
 def _mediapipe_turn(uv: np.ndarray, world: np.ndarray, k: np.ndarray) -> np.ndarray:

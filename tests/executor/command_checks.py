@@ -49,6 +49,7 @@ def check_follows_aligned_path(robot: RobotModel, trajectory: HandTrajectory, co
     slerp = Slerp(times, Rotation.from_matrix([t.rotation for t in aligned.targets]))
     positions = np.array([t.translation for t in aligned.targets])
     residuals = np.array([(w.position_error, w.rotation_error) for w in commands.ik.waypoints])
+    reached = np.array([w.reached for w in commands.ik.waypoints])
     assert [w.frame for w in commands.ik.waypoints] == aligned.frames.tolist()
     wrist_from_ee = robot.profile.wrist_to_ee.inverse()
     lever = np.linalg.norm(robot.profile.wrist_to_ee.translation)
@@ -62,7 +63,10 @@ def check_follows_aligned_path(robot: RobotModel, trajectory: HandTrajectory, co
         exact = w in (0.0, 1.0)
         slack = (1e-9, 1e-9) if exact else INTERPOLATION_SLACK
         assert np.linalg.norm(error.translation) <= allowed[0] + slack[0]
-        assert np.linalg.norm(pin.log3(error.rotation)) <= allowed[1] + slack[1]
+        # Between two frames the robot missed (their best reachable poses, rotation residuals up to pi) the
+        # residual's angle has no bound from its ends': it wraps at pi.
+        if exact or reached[k : k + 2].all():
+            assert np.linalg.norm(pin.log3(error.rotation)) <= allowed[1] + slack[1]
         if exact:
             # The wrist (palm frame) the commands put in R is the aligned wrist of the trajectory, up to the
             # residual (a rotation residual moves the wrist by at most angle x lever arm).

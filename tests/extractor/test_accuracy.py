@@ -58,28 +58,28 @@ def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "16.3 deg"}))
+@pytest.mark.parametrize("hand", HANDS)
 def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].rotation_deg <= 15.0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "3.4 cm", "p50": "5.6 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "3.5 cm", "p50": "5.7 cm"}))
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "5.4 cm", "p50": "4.4 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "5.4 cm", "p50": "4.2 cm"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
 
-@pytest.mark.parametrize("size", cases(SIZES, {"p5": "4.0 cm", "p95": "4.1 cm"}))
+@pytest.mark.parametrize("size", cases(SIZES, {"p5": "4.2 cm", "p95": "4.2 cm"}))
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
     assert results[size].displacement_m <= 0.02
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "3.2 cm", "p50": "3.7 cm", "p5": "1.9 cm", "p95": "4.2 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "3.5 cm", "p50": "3.7 cm", "p5": "2.1 cm", "p95": "4.1 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
