@@ -21,7 +21,7 @@ depth is the hand's size in the image against its known size, read from all 21 k
 Camera frame: OpenCV axes, meters. Residuals and the hand's image size are in pixels of the track's frames.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -109,6 +109,12 @@ class HandFit:
             self.measured,
             self.hand_length_m * factor,
         )
+
+    def moved_along_rays(self, factors: np.ndarray) -> "HandFit":
+        """The same fit with each frame's keypoints scaled about the camera centre by its factor (T,): every
+        frame keeps its image and moves along its rays, and the video's hand size stays (the factors undo a change
+        of scale of the landmarks, not of the hand)."""
+        return replace(self, keypoints=self.keypoints * factors[:, None, None])
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from services.extractor import hand_skeleton
+from services.extractor.closure_levels import Closures, closure_shifts
 from services.extractor.depth_fit import DepthFit, fit_depth
 from services.extractor.hand_fit import HandFit, fit_hand
 from services.extractor.keypoints import HandTrack
@@ -79,10 +80,15 @@ def lift(
     hand: HandSide,
     depth_m: np.ndarray | None = None,
     config: LiftConfig = LiftConfig(),
+    closures: Closures | None = None,
 ) -> LiftedHand:
     """Keypoints in the camera frame for a MediaPipe track of the `hand` hand, intrinsics `k` (3x3, pixels of the
-    track's frames) and optionally the first frame's depth (H, W) in meters, 0 where unknown."""
+    track's frames) and optionally the first frame's depth (H, W) in meters, 0 where unknown; the closed stretches
+    between `closures` are levelled to the open hand's depth (closure_levels)."""
     fit = fit_hand(track.uv, track.world, track.detected, k, config.hand_length_m, left=hand == "left")
+    if closures is not None:
+        log_depth = np.log(np.where(fit.measured, fit.keypoints[:, 0, 2], np.nan))
+        fit = fit.moved_along_rays(np.exp(closure_shifts(log_depth, fit.measured, closures)))
     depth = None
     if depth_m is not None and fit.measured[0]:
         depth = fit_depth(fit.keypoints[0], fit.hand_length_m, depth_m, k)

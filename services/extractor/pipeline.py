@@ -4,9 +4,10 @@
       1. decode the video and check the inputs (intrinsics, depth map, hand side)
       2. track the hand with MediaPipe                          keypoints.HandKeypointDetector
          and the background                                     camera_motion.track_background
-      3. fit the articulated hand to every frame's keypoints:   lifting.lift (hand_fit, depth_fit)
-         meters in the camera frame, the wrist rotation (palm
-         frame), which frames the model explains (measured)
+      3. fit the articulated hand to every frame's keypoints:   lifting.lift (hand_fit, closure_levels,
+         meters in the camera frame, the wrist rotation (palm     depth_fit)
+         frame), which frames the model explains (measured);
+         the closed hand's depth levelled to the open hand's
       4. the camera's motion, poses rotated into C0              camera_motion.camera_poses
       5. rotations as quaternions                               orientation
       6. fill missing frames, causal Savitzky-Golay             smoothing
@@ -28,9 +29,10 @@ from services.extractor.assemble import (
     Reconstruction,
     build_trajectory,
 )
+from services.extractor.closure_levels import Closures
 from services.extractor.keypoints import HandKeypointDetector, HandTrack
 from services.extractor.lifting import LiftConfig, camera_matrix, decode_depth_png, lift, palm_sizes
-from services.extractor.retarget_gripper import GraspCandidateSource, retarget_gripper
+from services.extractor.retarget_gripper import GraspCandidateSource, grasp_events, retarget_gripper
 from services.extractor.retarget_hand import InspireRetargeter, RetargetConfig
 from services.extractor.smoothing import SmoothingConfig
 from shared.errors import InvalidInput, StageFailed
@@ -138,7 +140,9 @@ class Extractor:
         o, track, hand, fps = observation, observation.track, observation.hand, observation.fps
         count = track.frames
         kmat = camera_matrix(k.fx, k.fy, k.cx, k.cy)
-        lifted = lift(track, kmat, hand, depth_m, self.config.lift)
+        # Every closure, at any speed: it shrinks MediaPipe's hand whether or not it is a grasp.
+        _, closures = grasp_events(_image_aperture_ratio(track, track.detected), np.zeros(count), fps, track.detected)
+        lifted = lift(track, kmat, hand, depth_m, self.config.lift, Closures(closures, fps))
         motion = camera_motion.camera_poses(o.background, kmat)
         measured = lifted.measured
         if not measured.any():
