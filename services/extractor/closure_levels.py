@@ -54,20 +54,13 @@ def closure_shifts(log_depth: np.ndarray, measured: np.ndarray, closures: Closur
     width = LEVEL_S * closures.fps
     frames = np.arange(count)
     shifts = np.zeros(count)
-    bounds = _closed_stretches(closures.events, count)
-    for start, end in bounds:
+    for start, end in _closed_stretches(closures.events, count):
         steps = []
-        if start > 0:
+        if start > 0:  # a closing: open before its transition, closed from the event on
             steps.append(_step(log_depth, measured, (start - ramp - width, start - ramp), (start, start + width)))
-        if end < count:
-            steps.append(
-                _step(
-                    log_depth,
-                    measured,
-                    (end + ramp + 1, end + ramp + 1 + width),
-                    (end - width + 1, end + 1),
-                )
-            )
+        if end < count:  # an opening: closed up to the event, open once its transition is over
+            after = end + ramp + 1
+            steps.append(_step(log_depth, measured, (after, after + width), (end - width + 1, end + 1)))
         known = [s for s in steps if s is not None]
         if not known:
             continue
