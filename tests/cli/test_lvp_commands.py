@@ -63,6 +63,9 @@ def test_ctrl_c_while_following_says_the_plan_goes_on_and_how_to_follow_or_cance
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # As from a terminal: a suite started as a background job (`.ci/run &`) has SIGINT ignored, and its
+        # children would inherit that, so Python would install no Ctrl-C handler at all.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert follower.stderr is not None
     announced = follower.stderr.readline()  # "plan ... queued; watch it at ...", then the progress line

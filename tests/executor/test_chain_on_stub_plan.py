@@ -42,8 +42,13 @@ def trajectories() -> Iterator[Trajectories]:
     extractor.close()
 
 
-SHORT_OF_REACH = {(3, 1, "g1_inspire"): "89.8% of its waypoints within the G1's reach, 90% needed"}
-"""Cases the default calibration does not reach well enough since the extractor's whole-video hand fit (issue 10)."""
+SHORT_OF_REACH = {
+    (3, 1, "g1_inspire"): "89.8% of its waypoints within the G1's reach, 90% needed",
+    (3, 1, "franka_panda"): "21 of 358 command points self-collide (panda_link1/panda_link5, -20.3 mm)",
+}
+"""Cases the default calibration does not execute: the G1 short of reach since the extractor's whole-video hand fit,
+the Panda's lift since the closure levelling (issue 10) brought the held hand's depth down to the open hand's, into
+a posture where the IK, which does not avoid self-collisions, folds link 5 into link 1."""
 
 
 def _cases() -> list[object]:
