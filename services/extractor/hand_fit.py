@@ -100,15 +100,7 @@ class HandFit:
     def scaled(self, factor: float) -> "HandFit":
         """The same fit for a hand `factor` times as large: every position scales about the camera centre, and
         the image, the angles and the residuals stay as they are."""
-        return HandFit(
-            self.keypoints * factor,
-            self.rotations,
-            self.angles,
-            self.residual,
-            self.residual_px,
-            self.measured,
-            self.hand_length_m * factor,
-        )
+        return replace(self, keypoints=self.keypoints * factor, hand_length_m=self.hand_length_m * factor)
 
     def moved_along_rays(self, factors: np.ndarray) -> "HandFit":
         """The same fit with each frame's keypoints scaled about the camera centre by its factor (T,): every

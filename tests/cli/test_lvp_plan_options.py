@@ -12,7 +12,7 @@ from redis import Redis
 
 from cli.main import parser
 from shared.records import PlanRecords
-from shared.schemas.plan import PlanOptions, PlanSpec
+from shared.schemas.plan import PlanOptions
 from shared.settings import Settings
 from tests.cli.lvp_process import lvp, one_line_error
 from tests.conftest import Gateway
@@ -109,7 +109,6 @@ def test_options_left_out_take_the_service_defaults(gateway: Gateway, files: dic
     assert isinstance(options["seed"], int)  # drawn by the gateway
 
 
-@pytest.mark.skipif("webhook" not in PlanSpec.model_fields, reason="the API has no webhooks (issue 13 part B)")
 def test_webhook_options_reach_the_plan(settings: Settings, redis: Redis, files: dict[str, Path]) -> None:
     # A receiver on loopback: allowed only when private targets are (as the webhook tests allow them).
     with Gateway(settings.model_copy(update={"webhook_allow_private": True})) as gateway:
@@ -126,8 +125,8 @@ def test_webhook_options_reach_the_plan(settings: Settings, redis: Redis, files:
     assert result.returncode == 0, result.stderr
     record = PlanRecords(redis).get(json.loads(result.stdout)["id"])
     assert record is not None
-    webhook = record.spec.webhook  # type: ignore[attr-defined]  # (the field exists, or this test is skipped)
-    assert (webhook.url, webhook.events) == ("http://127.0.0.1:9/hook", ["start", "completed"])
+    webhook = record.spec.webhook
+    assert webhook is not None and (webhook.url, webhook.events) == ("http://127.0.0.1:9/hook", ["start", "completed"])
 
 
 @pytest.mark.parametrize(

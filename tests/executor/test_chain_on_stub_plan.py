@@ -42,7 +42,7 @@ def trajectories() -> Iterator[Trajectories]:
     extractor.close()
 
 
-SHORT_OF_REACH = {
+NOT_EXECUTED = {
     (3, 1, "g1_inspire"): "89.8% of its waypoints within the G1's reach, 90% needed",
     (3, 1, "franka_panda"): "21 of 358 command points self-collide (panda_link1/panda_link5, -20.3 mm)",
 }
@@ -57,8 +57,8 @@ def _cases() -> list[object]:
             seed,
             stage,
             robot,
-            marks=pytest.mark.xfail(reason=SHORT_OF_REACH[key], raises=ExecutionFailed, strict=True)
-            if (key := (seed, stage, robot)) in SHORT_OF_REACH
+            marks=pytest.mark.xfail(reason=NOT_EXECUTED[key], raises=ExecutionFailed, strict=True)
+            if (key := (seed, stage, robot)) in NOT_EXECUTED
             else (),
         )
         for seed, stage in STAGES
