@@ -14,8 +14,8 @@ depth is the hand's size in the image against its known size, read from all 21 k
          unknowns): reprojection residuals in units of the hand's size in the image, a robust loss (ROBUST_SCALE)
          so that one misplaced landmark cannot tilt the hand, and a weak pull toward the relaxed pose; the
          Jacobian by forward differences, every unknown of every frame in one evaluation of the model
-      3. warm starts: a frame that fits poorly is solved again from its neighbours' solutions (forward and
-         backward) and from the palm's other pose, keeping the best
+      3. warm starts: every frame is solved again from its neighbours' solutions (forward and backward) and from
+         the palm's other pose, keeping the best
       4. a frame is measured when the model explains its keypoints (MEASURED_MAX_RESIDUAL)
 
 Camera frame: OpenCV axes, meters. Residuals and the hand's image size are in pixels of the track's frames.
@@ -53,11 +53,6 @@ not decide (a finger pointing at the camera), far below what any landmark's resi
 MEASURED_MAX_RESIDUAL = 0.06
 """A frame whose RMS reprojection residual is above this many hand lengths in the image (5-8 px on the planner's
 frames) is not explained by one hand and is left to temporal completion."""
-WARM_START_RESIDUAL = 0.03
-"""Frames fitted worse than this (hand lengths in the image) are solved again from other starting points."""
-WARM_START_PASSES = 1
-"""Passes of warm starts from the neighbouring frames' solutions over the frames still fitted poorly (a second
-pass changed no figure on the stub's videos)."""
 MAX_ITERATIONS = 10
 """Levenberg-Marquardt steps per solve at most: on the stub's videos 30 (and a tighter CONVERGED_GAIN) changed
 the median residual by under 0.05 px and the wrist position by under 1 mm, at twice the time."""
@@ -287,17 +282,18 @@ def _fit(frames: _Frames, starts: np.ndarray) -> np.ndarray:
     relaxed hand posed rigidly on all 21 keypoints, then the palm's two poses (_palm_starts).
 
     Every frame is solved from the rigid pose, which one misplaced palm keypoint cannot tilt, and from the palm's
-    pose nearer MediaPipe's rotation. A frame fitted poorly (the hand turned, or a local minimum) is solved again
-    from its neighbours' solutions, a forward and a backward warm start, and from the palm's other pose; the
-    neighbours' improved solutions start the next pass (WARM_START_PASSES)."""
+    pose nearer MediaPipe's rotation; then again from the palm's other pose and from its neighbours' solutions, a
+    forward and a backward warm start, keeping the lowest cost. All three are tried on every frame, not only on
+    those fitted worse than 3% of the hand's length: a frame can sit in the wrong one of the palm's two poses and
+    still explain its keypoints that well. On the stub's videos: displacement 2.49 -> 2.30 cm, first-frame-depth
+    wrist error 2.32 -> 2.11 cm (the palm's other pose on every frame and the neighbours only on the poor ones:
+    2.28 and 2.16 cm; the neighbours on every frame and the other pose only on the poor ones: 2.63 and 2.30 cm); a
+    second pass from the improved neighbours moved no figure by more than 0.06 cm, none for the better."""
     x, cost = _best(frames, [starts[:, 0], starts[:, 1]])
-    for attempt in range(WARM_START_PASSES):
-        poor = np.flatnonzero(frames.relative(x) > WARM_START_RESIDUAL)
-        if not len(poor):
-            break
-        tries = [x[np.maximum(poor - 1, 0)], x[np.minimum(poor + 1, len(x) - 1)]]
-        solved = _best(frames.take(poor), tries + ([starts[poor, 2]] if attempt == 0 else []), (x[poor], cost[poor]))
-        x[poor], cost[poor] = solved
+    last = len(x) - 1
+    frame = np.arange(len(x))
+    tries = [starts[:, 2], x[np.maximum(frame - 1, 0)], x[np.minimum(frame + 1, last)]]
+    x, _ = _best(frames, tries, (x, cost))
     return x
 
 

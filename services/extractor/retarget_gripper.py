@@ -127,7 +127,7 @@ def grasp_events(
     """Closed state per frame and the close/open events for aperture/palm-size ratios (T,) and wrist speeds (T,)
     (m/s) of a video at `fps`; `measured` (T,) marks the frames whose ratio was measured rather than filled in
     (all when None)."""
-    filtered = median_filter(ratio, STATE_FILTER_FRAMES, mode="nearest")
+    filtered = _state_filter(ratio)
     open_level = max(float(np.percentile(filtered, OPEN_LEVEL_PERCENTILE)), MIN_OPEN_LEVEL)
     state = _hysteresis(filtered / open_level, speed)
     closed = np.full(len(ratio), state[0])
@@ -151,6 +151,17 @@ def grasp_events(
         events.append((event, kind))
         closed[event:] = closing
     return closed, events
+
+
+def _state_filter(ratio: np.ndarray) -> np.ndarray:
+    """The ratio (T,) median-filtered over STATE_FILTER_FRAMES. Before the first frame the window is mirrored, not
+    padded with the first frame's value: that would count frame 0, MediaPipe's least reliable (keypoints._prime),
+    three times in the first window and twice in the second, and on a stub video that starts closed, its one
+    wide-open reading of the pinch made a close event out of the hold. The end is padded with the last value
+    (mirrored there as well, a held pinch on another stub video read as opening 7 frames before the end)."""
+    half = STATE_FILTER_FRAMES // 2
+    mirrored = np.concatenate([ratio[half:0:-1], ratio])
+    return median_filter(mirrored, STATE_FILTER_FRAMES, mode="nearest")[len(mirrored) - len(ratio) :]
 
 
 def _hysteresis(share: np.ndarray, speed: np.ndarray) -> np.ndarray:

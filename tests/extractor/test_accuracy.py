@@ -51,7 +51,7 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3%, measured 83.7%"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3%, measured 84.7%"}))
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     results: dict[str, Figures], hand: str
 ) -> None:
@@ -63,23 +63,23 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
     assert results[hand].rotation_deg <= 15.0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.8 cm", "p50": "5.3 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.8 cm", "p50": "5.5 cm"}))
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.5 cm", "p50": "4.6 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.2 cm", "p50": "3.1 cm"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
 
-@pytest.mark.parametrize("size", cases(SIZES, {"p5": "4.6 cm", "p95": "4.1 cm"}))
+@pytest.mark.parametrize("size", cases(SIZES, {"p5": "4.4 cm", "p95": "3.5 cm"}))
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
     assert results[size].displacement_m <= 0.02
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "2.0 cm", "p50": "2.5 cm", "p5": "2.1 cm", "p95": "5.0 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "2.0 cm", "p50": "2.7 cm", "p5": "2.0 cm", "p95": "2.7 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
@@ -97,7 +97,7 @@ def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], 
     "hand",
     [
         "stub",
-        # Not strict: the mesh hand sits at the bound, 14.9 deg in one run and 15.3 deg in a clean-clone CI run.
+        # Not strict: the mesh hand sits at the bound (14.9-15.3 deg between runs and CPUs).
         pytest.param("p50", marks=pytest.mark.xfail(strict=False, reason="at the bound: 14.9-15.3 deg between runs")),
     ],
 )

@@ -52,6 +52,14 @@ def test_a_hand_that_starts_closed_only_opens() -> None:
     assert closed[0] and [kind for _, kind in events] == ["open"] and abs(events[0][0] - 22) <= 1
 
 
+def test_a_wide_first_reading_of_a_hand_that_starts_closed_makes_no_close_event() -> None:
+    # MediaPipe's first frame is its least reliable: one wide-open reading of a held pinch at frame 0.
+    ratio = aperture_profile(-10, 30)
+    ratio[0] = 1.0
+    closed, events = grasp_events(ratio, np.zeros(49), FPS)
+    assert closed[0] and [kind for _, kind in events] == ["open"], events
+
+
 def test_a_closing_hidden_in_unmeasured_frames_is_placed_from_where_the_measurements_resume() -> None:
     ratio = aperture_profile(25, 100)
     measured = np.ones(49, bool)
