@@ -290,9 +290,8 @@ def _fit(frames: _Frames, starts: np.ndarray) -> np.ndarray:
     2.28 and 2.16 cm; the neighbours on every frame and the other pose only on the poor ones: 2.63 and 2.30 cm); a
     second pass from the improved neighbours moved no figure by more than 0.06 cm, none for the better."""
     x, cost = _best(frames, [starts[:, 0], starts[:, 1]])
-    last = len(x) - 1
     frame = np.arange(len(x))
-    tries = [starts[:, 2], x[np.maximum(frame - 1, 0)], x[np.minimum(frame + 1, last)]]
+    tries = [starts[:, 2], x[np.maximum(frame - 1, 0)], x[np.minimum(frame + 1, len(x) - 1)]]
     x, _ = _best(frames, tries, (x, cost))
     return x
 

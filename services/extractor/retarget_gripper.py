@@ -160,8 +160,7 @@ def _state_filter(ratio: np.ndarray) -> np.ndarray:
     wide-open reading of the pinch made a close event out of the hold. The end is padded with the last value
     (mirrored there as well, a held pinch on another stub video read as opening 7 frames before the end)."""
     half = STATE_FILTER_FRAMES // 2
-    mirrored = np.concatenate([ratio[half:0:-1], ratio])
-    return median_filter(mirrored, STATE_FILTER_FRAMES, mode="nearest")[len(mirrored) - len(ratio) :]
+    return median_filter(np.pad(ratio, (half, 0), mode="reflect"), STATE_FILTER_FRAMES, mode="nearest")[half:]
 
 
 def _hysteresis(share: np.ndarray, speed: np.ndarray) -> np.ndarray:
