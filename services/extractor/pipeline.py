@@ -10,7 +10,8 @@
          the closed hand's depth levelled to the open hand's
       4. the camera's motion, poses rotated into C0              camera_motion.camera_poses
       5. rotations as quaternions                               orientation
-      6. fill missing frames, causal Savitzky-Golay             smoothing
+      6. fill missing frames and outlying rotations, causal     smoothing
+         Savitzky-Golay
       7. retarget to the Inspire hand and to a gripper          retarget_hand, retarget_gripper
       8. assemble the document                                  assemble.build_trajectory
 
@@ -159,7 +160,8 @@ class Extractor:
         quaternions = np.zeros((count, 4))
         rotations_c0 = np.einsum("tij,tjk->tik", motion.rotations[measured], lifted.rotations[measured])
         quaternions[measured] = orientation.quaternions_wxyz(rotations_c0)
-        quaternions = smoothing.smooth_rotations(smoothing.fill_rotations(quaternions, measured), config)
+        turned = smoothing.rotation_inliers(quaternions, measured)
+        quaternions = smoothing.smooth_rotations(smoothing.fill_rotations(quaternions, turned), config)
         palm = orientation.rotation_matrices(quaternions)
         human = _mirrored(keypoints, hand)
         dexterous = self.retargeter.retarget(human, orientation.palm_rotations(human))

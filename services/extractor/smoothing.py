@@ -2,6 +2,8 @@
 
 Frames without a usable measurement are filled in: positions linearly interpolated, rotations SLERPed between the
 neighbouring measured frames, and runs before the first or after the last measured frame hold that frame's value.
+A measured rotation far from those of the frames around it (rotation_inliers: a palm seen from the wrong side) is
+filled in like a missing one.
 Then a causal Savitzky-Golay filter runs over positions and quaternion components: the output at frame t is the
 value at t of the polynomial (order d) fitted to frames t-w+1..t, so it never depends on later frames, and it
 follows polynomial motion up to order d without lag. Quaternions are made sign-continuous first (q and -q are one
@@ -32,6 +34,17 @@ class SmoothingConfig:
             raise ValueError(f"order must be in 0..window-1 ({self.window - 1}), got {self.order}")
 
 
+OUTLIER_HALF_WINDOW = 4
+"""Measured frames on either side of a rotation whose mean it is checked against: 9 frames, 0.5 s at 16 fps."""
+OUTLIER_MAX_DEG = 45.0
+"""A measured rotation farther than this from the mean of its window is an outlier. On the stub's videos 5% of the
+measured frames have the palm turned by more than 90 deg from the truth's, the fitted palm and MediaPipe's together
+(a tilted palm seen from its other side), and the causal filter carried each into the next 8 frames; left to the
+fill instead, the stub's median rotation error went 12.8 -> 12.4 deg (45 and 60 deg tried, 12.4 and 12.5; windows of
+4 and 8 frames a side, the same). Chosen on the stub; measured after on the mesh hand (p50 15.1 -> 13.7 deg, p5
+17.0 -> 17.0, p95 17.1 -> 17.0) with no other figure changed."""
+
+
 @lru_cache(maxsize=16)
 def causal_savgol_matrix(length: int, window: int, order: int) -> np.ndarray:
     """(length, length) lower-triangular matrix F with y = F @ x the causal Savitzky-Golay filter of x.
@@ -50,6 +63,25 @@ def causal_savgol(values: np.ndarray, config: SmoothingConfig) -> np.ndarray:
     """Causal Savitzky-Golay filter of `values` (T, ...) along axis 0; same units and shape as the input."""
     flat = np.asarray(values, dtype=float).reshape(len(values), -1)
     return (causal_savgol_matrix(len(flat), config.window, config.order) @ flat).reshape(np.shape(values))
+
+
+def rotation_inliers(quaternions_wxyz: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(T,) bool: the `valid` rows of quaternions (T, 4) wxyz within OUTLIER_MAX_DEG of the chordal mean of the valid
+    rotations around them (OUTLIER_HALF_WINDOW valid rows on either side, the row's own included); `valid` itself
+    where that would keep none."""
+    index = np.flatnonzero(valid)
+    q = np.asarray(quaternions_wxyz, dtype=float)[index]
+    # The chordal mean of a window is the top eigenvector of the sum of its q q^T (blind to q's sign): window sums
+    # from one running sum of the outer products.
+    outer = np.concatenate([np.zeros((1, 4, 4)), np.cumsum(q[:, :, None] * q[:, None, :], axis=0)])
+    rows = np.arange(len(q))
+    first = np.maximum(rows - OUTLIER_HALF_WINDOW, 0)
+    last = np.minimum(rows + OUTLIER_HALF_WINDOW + 1, len(q))
+    mean = np.linalg.eigh(outer[last] - outer[first])[1][:, :, -1]
+    turn = 2.0 * np.degrees(np.arccos(np.clip(np.abs(np.einsum("ti,ti->t", mean, q)), 0.0, 1.0)))
+    kept = np.zeros_like(valid, dtype=bool)
+    kept[index] = turn <= OUTLIER_MAX_DEG
+    return kept if kept.any() else np.asarray(valid, dtype=bool)
 
 
 def sign_continuous(quaternions: np.ndarray) -> np.ndarray:

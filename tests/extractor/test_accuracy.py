@@ -68,7 +68,7 @@ def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     assert results[hand].detected >= 0.95 and results[hand].measured >= 0.90, results[hand]
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {}, {"p50": "12.6 deg on the subset on a Zen 3, 16.7 on a Xeon"}))
+@pytest.mark.parametrize("hand", HANDS)
 def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].rotation_deg <= 15.0
 

@@ -9,6 +9,7 @@ from services.extractor.smoothing import (
     causal_savgol,
     fill_positions,
     fill_rotations,
+    rotation_inliers,
     sign_continuous,
     smooth_rotations,
 )
@@ -85,3 +86,29 @@ def test_smoothed_quaternions_are_unit_and_follow_a_flipping_input() -> None:
     np.testing.assert_allclose(np.linalg.norm(smoothed, axis=1), 1.0)
     error = (Rotation.from_quat(smoothed, scalar_first=True).inv() * truth).magnitude()
     assert np.degrees(error).max() < 0.5
+
+
+def test_palms_turned_the_wrong_way_are_filled_in_and_smooth_turns_kept() -> None:
+    # A palm turning 60 deg over 40 frames, with three frames (one of them a pair) seen turned 150 deg from the
+    # truth, signs flipped at random, and a gap in the measurements.
+    truth = Rotation.from_rotvec(np.linspace(0, 1, 40)[:, None] * [0.0, np.pi / 3, 0.0])
+    seen = truth.as_quat(scalar_first=True)
+    wrong = [10, 25, 26]
+    seen[wrong] = (truth[wrong] * Rotation.from_rotvec([np.radians(150), 0.0, 0.0])).as_quat(scalar_first=True)
+    seen *= np.where(np.random.default_rng(0).random(40) < 0.5, -1.0, 1.0)[:, None]
+    valid = np.ones(40, bool)
+    valid[30:33] = False
+    kept = rotation_inliers(seen, valid)
+    np.testing.assert_array_equal(np.flatnonzero(valid & ~kept), wrong)
+    smoothed = smooth_rotations(fill_rotations(seen, kept), SmoothingConfig())
+    error = np.degrees((Rotation.from_quat(smoothed, scalar_first=True).inv() * truth).magnitude())
+    assert error.max() < 1.0
+    unfiltered = smooth_rotations(fill_rotations(seen, valid), SmoothingConfig())
+    assert np.degrees((Rotation.from_quat(unfiltered, scalar_first=True).inv() * truth).magnitude()).max() > 20
+
+
+def test_rotation_inliers_keep_every_valid_frame_rather_than_none() -> None:
+    # Three rotations half a turn from each other: their mean is more than 45 deg from each of them.
+    q = np.eye(4)[:3] + 0.05 * np.array([1.0, 1.0, 1.0, 0.0])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    np.testing.assert_array_equal(rotation_inliers(q, np.ones(3, bool)), [True, True, True])
