@@ -5,10 +5,10 @@ frame's depth. Frame shares are over the frames where the hand is fully in view;
 frame of every stage of one hand (and size), then the median is taken. bench/bench_extractor.py prints the same
 figures over 20 videos per hand. A bound the extractor does not reach yet is an expected failure (strict: the
 test turns red once it is reached, so that the mark goes) whose reason is the figure the subset reached, never a
-looser bound. A bound the benchmark's figure sits at is a non-strict expected failure: MediaPipe's landmarks differ
-a little from one CPU to another (its XNNPACK kernels follow the instruction set), and the stub's H.264 bytes with
-the cores the encoder may use, so the subset's figure falls on either side of such a bound from one machine to the
-next; its reason names the figures seen.
+looser bound. A bound the subset's figure crosses between CPUs is a non-strict expected failure: MediaPipe's
+landmarks differ a little from one CPU to another (its XNNPACK kernels follow the instruction set), and the stub's
+H.264 bytes with the cores the encoder may use, so the subset's figure falls on either side of such a bound from one
+machine to the next; its reason names the figures seen.
 """
 
 import pytest
@@ -22,17 +22,17 @@ HANDS = ["stub", "p50"]
 SIZES = ["p5", "p95"]
 
 
-def cases(names: list[str], not_yet: dict[str, str], at_bound: dict[str, str] | None = None) -> list:
-    """Parameters `names`: those in `not_yet` strict expected failures, those `at_bound` non-strict ones, each with
-    the figures the subset reached (on the Zen 3 and the Xeon of the README's extractor tables) as its reason."""
-    at_bound = at_bound or {}
+def cases(names: list[str], not_yet: dict[str, str], either_side: dict[str, str] | None = None) -> list:
+    """Parameters `names`: those in `not_yet` strict expected failures, those in `either_side` non-strict ones, each
+    with the figures the subset reached (on the Zen 3 and the Xeon of the README's extractor tables) as its reason."""
+    either_side = either_side or {}
     out = []
     for n in names:
         if n in not_yet:
             mark = pytest.mark.xfail(strict=True, reason=f"not reached yet: {not_yet[n]} on the subset")
             out.append(pytest.param(n, marks=mark))
-        elif n in at_bound:
-            mark = pytest.mark.xfail(strict=False, reason=f"either side of the bound between CPUs: {at_bound[n]}")
+        elif n in either_side:
+            mark = pytest.mark.xfail(strict=False, reason=f"either side of the bound between CPUs: {either_side[n]}")
             out.append(pytest.param(n, marks=mark))
         else:
             out.append(n)

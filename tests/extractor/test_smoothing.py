@@ -89,8 +89,8 @@ def test_smoothed_quaternions_are_unit_and_follow_a_flipping_input() -> None:
 
 
 def test_palms_turned_the_wrong_way_are_filled_in_and_smooth_turns_kept() -> None:
-    # A palm turning 60 deg over 40 frames, with three frames (one of them a pair) seen turned 150 deg from the
-    # truth, signs flipped at random, and a gap in the measurements.
+    # A palm turning 60 deg over 40 frames, three of its frames (two of them adjacent) seen turned 150 deg from
+    # the truth, signs flipped at random, and a gap in the measurements.
     truth = Rotation.from_rotvec(np.linspace(0, 1, 40)[:, None] * [0.0, np.pi / 3, 0.0])
     seen = truth.as_quat(scalar_first=True)
     wrong = [10, 25, 26]
