@@ -91,7 +91,7 @@ def fit_depth(
     result = least_squares(
         lambda s: seen - s[0] * model, [start], bounds=([lower], [upper]), loss="soft_l1", f_scale=ROBUST_SCALE_M
     )
-    posed, size = _refine_pose(keypoints, uv, radii, float(result.x[0]), rays, measured, k)
+    posed, size = _refine_pose(keypoints, uv, radii, hand_length_m, float(result.x[0]), rays, measured, k)
     residual = measured - surface_depth(rays, posed, radii * size)
     residual = residual[np.isfinite(residual)]
     inliers = np.abs(residual) <= INLIER_M
@@ -103,16 +103,17 @@ def _refine_pose(
     keypoints: np.ndarray,
     uv: np.ndarray,
     radii: np.ndarray,
+    hand_length_m: float,
     scale: float,
     rays: np.ndarray,
     measured: np.ndarray,
     k: np.ndarray,
 ) -> tuple[np.ndarray, float]:
     """The first frame's keypoints (21, 3) turned about their centre, shifted and scaled (from `scale`) to fit the
-    depth `measured` (N,) along `rays` (N, 3; z = 1) and the 2D keypoints uv (21, 2) (fit_depth, step 2); and the
-    scale they were given."""
+    depth `measured` (N,) along `rays` (N, 3; z = 1) and the 2D keypoints uv (21, 2) (fit_depth, step 2), for a hand
+    of `hand_length_m`; and the scale they were given."""
     centre = keypoints.mean(axis=0)
-    image_length = float(np.mean(np.diag(k)[:2])) * skeleton.HAND_LENGTH_M / centre[2]
+    image_length = float(np.mean(np.diag(k)[:2])) * hand_length_m / centre[2]
     keypoint_weight = np.sqrt(KEYPOINT_SHARE / KEYPOINT_WEIGHTS.sum()) * KEYPOINT_WEIGHTS[:, None]
     depth_weight = np.sqrt(1.0 / len(measured))
 
