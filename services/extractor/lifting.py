@@ -5,7 +5,10 @@ video. MediaPipe's world landmarks carry a size too, but they squash the palm ac
 planner's hand, index-to-pinky knuckle spacing 3.1-5.4 cm per video against 5.8 cm) by a different amount in every
 video, which biases the depth by 10-37 %. So the hand's size comes from an adult-population prior
 (hand_skeleton.HAND_LENGTH_M) and its depth from the articulated hand fitted to all 21 2D keypoints of each frame
-(hand_fit): the image decides where the hand is and how big it looks, the model how big it is.
+(hand_fit): the image decides where the hand is and how big it looks, the model how big it is. MediaPipe misjudges
+how big the hand looks in single frames and short runs, which the fit reads as steps along the ray: each frame's
+depth is the running median of its neighbours' (DEPTH_MEDIAN_HALF_WINDOW), after the closed stretches are levelled
+(closure_levels).
 
 With a depth map of the first frame (the paper's MegaSaM depth, or a user's depth camera), the hand's pose and size
 are fitted to the depth over the whole hand's area (depth_fit), and the whole video is scaled so that its start
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from services.extractor import hand_skeleton
+from services.extractor import hand_skeleton, smoothing
 from services.extractor.closure_levels import Closures, closure_shifts
 from services.extractor.depth_fit import SCALE_RANGE, DepthFit, fit_depth
 from services.extractor.hand_fit import HandFit, fit_hand
@@ -36,6 +39,19 @@ STILL_SIZE = 0.03
 """Frames of START_S whose palm size in the image differs from the first frame's by more than this (in log) have
 moved along the ray, and their depth is not the start's: a hand that moves from the first frame on keeps its own
 first frame alone."""
+
+DEPTH_MEDIAN_HALF_WINDOW = 4
+"""Each measured frame's depth, once levelled, is the median of the measured frames' centred on it, up to this
+many on either side: 9 frames, 0.56 s at the planner's 16 fps. The fit reads the depth from the hand's size in the
+image, and MediaPipe misjudges that size in single frames and short runs: on the stub's videos the levelled depth
+of 5% of the measured frames lies more than 12% from its video's median, of half of them within 2%, and its spread
+within a video (5.7%) is three times what the truth's own projected keypoints give (1.9%). A median drops such
+frames and passes a steady motion along the ray as it is, where a smoothing filter spreads them into their
+neighbours (a centred Savitzky-Golay over the log depth, 5-17 frames: displacement 2.19 -> 2.19-2.33 cm). Chosen
+on the stub's videos (MediaPipe's landmarks of one run; 2 to 12 a side with the ends held: displacement 2.19 ->
+1.97-2.10 cm, first-frame depth 2.11 -> 1.90-1.99 cm, position 2.95 -> 2.79-3.00 cm, the longer windows lowering
+the displacement and raising the position; 4 a side, centred: 2.07, 1.90 and 2.81 cm); the benchmark's figures on
+both hands, before and after, are in the README."""
 
 PALM_PAIRS = ((0, 5), (0, 9), (0, 13), (0, 17), (5, 17))
 """Keypoint pairs of the rigid palm whose mean length measures a hand's size (wrist to knuckles, knuckle span)."""
@@ -98,11 +114,14 @@ def lift(
 ) -> LiftedHand:
     """Keypoints in the camera frame for a MediaPipe track of the `hand` hand at `fps`, intrinsics `k` (3x3, pixels
     of the track's frames) and optionally the first frame's depth (H, W) in meters, 0 where unknown; the closed
-    stretches between `closures` are levelled to the open hand's depth (closure_levels)."""
+    stretches between `closures` are levelled to the open hand's depth (closure_levels), then every measured frame's
+    depth is the median of its neighbours' (DEPTH_MEDIAN_HALF_WINDOW)."""
     fit = fit_hand(track.uv, track.world, track.detected, k, config.hand_length_m, left=hand == "left")
-    if closures is not None:
-        log_depth = np.log(np.where(fit.measured, fit.keypoints[:, 0, 2], np.nan))
-        fit = fit.moved_along_rays(np.exp(closure_shifts(log_depth, fit.measured, closures)))
+    log_depth = np.log(np.where(fit.measured, fit.keypoints[:, 0, 2], np.nan))
+    shifts = np.zeros(len(log_depth)) if closures is None else closure_shifts(log_depth, fit.measured, closures)
+    levelled = log_depth + shifts
+    medians = smoothing.running_median(levelled, fit.measured, DEPTH_MEDIAN_HALF_WINDOW)
+    fit = fit.moved_along_rays(np.exp(shifts + np.where(fit.measured, medians - levelled, 0.0)))
     depth = None
     if depth_m is not None and fit.measured[0]:
         depth = fit_depth(fit.keypoints[0], track.uv[0], fit.hand_length_m, depth_m, k)

@@ -7,7 +7,8 @@
       3. fit the articulated hand to every frame's keypoints:   lifting.lift (hand_fit, closure_levels,
          meters in the camera frame, the wrist rotation (palm     depth_fit)
          frame), which frames the model explains (measured);
-         the closed hand's depth levelled to the open hand's
+         the closed hand's depth levelled to the open hand's,
+         then each frame's the median of its neighbours'
       4. the camera's motion, poses rotated into C0              camera_motion.camera_poses
       5. rotations as quaternions                               orientation
       6. fill missing frames and outlying rotations, causal     smoothing

@@ -84,6 +84,23 @@ def rotation_inliers(quaternions_wxyz: np.ndarray, valid: np.ndarray) -> np.ndar
     return kept if kept.any() else np.asarray(valid, dtype=bool)
 
 
+def running_median(values: np.ndarray, valid: np.ndarray, half_window: int) -> np.ndarray:
+    """(T,) `values` (T,) with each valid row replaced by the median of the valid rows centred on it: up to
+    `half_window` on either side, as many on each (fewer near the ends, the first and last row alone), so that a
+    steady trend passes unchanged; rows that are not valid keep their value."""
+    out = np.array(values, dtype=float)
+    index = np.flatnonzero(valid)
+    if not len(index):
+        return out
+    rows = np.arange(len(index))
+    reach = np.minimum(np.minimum(rows, rows[::-1]), half_window)
+    offsets = np.arange(-half_window, half_window + 1)
+    gap = np.full(half_window, np.nan)
+    windows = np.lib.stride_tricks.sliding_window_view(np.r_[gap, out[index], gap], 2 * half_window + 1)
+    out[index] = np.nanmedian(np.where(np.abs(offsets) <= reach[:, None], windows, np.nan), axis=1)
+    return out
+
+
 def sign_continuous(quaternions: np.ndarray) -> np.ndarray:
     """Quaternions (T, 4) with signs flipped so that consecutive ones have a non-negative dot product."""
     q = np.asarray(quaternions, dtype=float)

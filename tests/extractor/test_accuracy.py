@@ -61,7 +61,7 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3-88.8%, measured 84.7-85.2%"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3-88.8%, measured 84.2-85.2%"}))
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     results: dict[str, Figures], hand: str
 ) -> None:
@@ -73,12 +73,19 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
     assert results[hand].rotation_deg <= 15.0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.8 cm", "p50": "5.5-6.4 cm"}))
+@pytest.mark.parametrize(
+    "hand",
+    cases(
+        HANDS,
+        {"p50": "5.5-6.4 cm"},
+        {"stub": "2.4 cm on a Xeon with the encoder and MediaPipe on one core, 2.5 cm on two (2.8 cm before)"},
+    ),
+)
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.2 cm", "p50": "3.1-4.0 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.2-2.6 cm", "p50": "3.1-4.0 cm"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
@@ -87,8 +94,8 @@ def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures],
     "size",
     cases(
         SIZES,
-        {"p5": "4.4-4.8 cm"},
-        {"p95": "3.5 cm on the subset's two videos on a Zen 3, 1.8 cm on a Xeon (the benchmark's six: 3.2, 2.8 cm)"},
+        {"p5": "4.2-4.8 cm"},
+        {"p95": "3.5 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (the benchmark's six: 2.8-3.4 cm)"},
     ),
 )
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
@@ -96,7 +103,7 @@ def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], 
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "2.0 cm", "p50": "2.7-3.7 cm", "p5": "2.0-2.1 cm", "p95": "2.5-2.7 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.5-3.7 cm", "p5": "1.8-2.1 cm", "p95": "2.5-3.6 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015

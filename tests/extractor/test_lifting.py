@@ -64,6 +64,19 @@ def test_one_misplaced_landmark_does_not_tilt_the_hand() -> None:
     assert np.degrees(turn.magnitude()).max() < 8.0
 
 
+def test_a_frame_whose_landmarks_shrank_keeps_its_neighbours_depth() -> None:
+    """MediaPipe misjudges a hand's size in single frames; the fit would read the shrink as the hand moving away."""
+    truth = model_hand(12)
+    track = track_of(truth)
+    centre = track.uv[6].mean(axis=0)
+    track.uv[6] = centre + 0.85 * (track.uv[6] - centre)
+    fitted = fit_hand(track.uv, track.world, track.detected, K)
+    assert fitted.keypoints[6, 0, 2] - truth[6, 0, 2] > 0.06
+    lifted = lift(track, K, "right", FPS)
+    assert abs(lifted.keypoints[6, 0, 2] - truth[6, 0, 2]) < 0.025
+    np.testing.assert_allclose(lifted.keypoints[[0, 11]], truth[[0, 11]], atol=3e-3)
+
+
 def test_a_frame_no_hand_explains_is_not_measured() -> None:
     truth = model_hand()
     track = track_of(truth)

@@ -10,6 +10,7 @@ from services.extractor.smoothing import (
     fill_positions,
     fill_rotations,
     rotation_inliers,
+    running_median,
     sign_continuous,
     smooth_rotations,
 )
@@ -112,3 +113,18 @@ def test_rotation_inliers_keep_every_valid_frame_rather_than_none() -> None:
     q = np.eye(4)[:3] + 0.05 * np.array([1.0, 1.0, 1.0, 0.0])
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     np.testing.assert_array_equal(rotation_inliers(q, np.ones(3, bool)), [True, True, True])
+
+
+def test_running_median_drops_a_short_run_and_passes_a_steady_trend() -> None:
+    values = np.linspace(0.0, 1.0, 20)
+    valid = np.ones(20, bool)
+    valid[[3, 4]] = False
+    np.testing.assert_allclose(running_median(values, valid, 4), values)  # ends included: the window stays centred
+    spiked = values.copy()
+    spiked[[9, 10]] += 0.5
+    spiked[[3, 4]] = np.nan  # not valid: skipped by the windows, kept as they are
+    out = running_median(spiked, valid, 4)
+    # Against the spike's 0.5: the two spiked values above the median shift it by two of the trend's steps at most.
+    np.testing.assert_allclose(out[valid], values[valid], atol=2 * values[1] + 1e-9)
+    assert np.isnan(out[[3, 4]]).all()
+    np.testing.assert_array_equal(running_median(values, np.zeros(20, bool), 4), values)
