@@ -144,6 +144,9 @@ def test_first_frame_depth_undoes_a_tilt_the_keypoints_misread(axis: list[float]
     assert fit is not None
     np.testing.assert_allclose(fit.wrist, truth[0, 0], atol=4e-3)
     assert abs(tilted[0, 2] - truth[0, 0, 2]) > 0.02
+    # The hand's size undone as well, and its surface on the depth map's to within 2 mm over the hand's area.
+    assert fit.size == pytest.approx(1 / 1.1, rel=0.01)
+    assert fit.residual_m < 0.002
 
 
 def test_depth_needs_enough_of_the_hands_pixels() -> None:
