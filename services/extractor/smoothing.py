@@ -3,7 +3,8 @@
 Frames without a usable measurement are filled in: positions linearly interpolated, rotations SLERPed between the
 neighbouring measured frames, and runs before the first or after the last measured frame hold that frame's value.
 A measured rotation far from those of the frames around it (rotation_inliers: a palm seen from the wrong side) is
-filled in like a missing one.
+filled in like a missing one. Before all this, the lifting replaces each measured frame's depth by the running
+median of its neighbours' (running_median, lifting.DEPTH_MEDIAN_HALF_WINDOW).
 Then a causal Savitzky-Golay filter runs over positions and quaternion components: the output at frame t is the
 value at t of the polynomial (order d) fitted to frames t-w+1..t, so it never depends on later frames, and it
 follows polynomial motion up to order d without lag. Quaternions are made sign-continuous first (q and -q are one
