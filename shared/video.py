@@ -10,6 +10,11 @@ import numpy as np
 
 from shared.errors import InvalidInput
 
+ENCODER_THREADS = 2
+"""libx264's threads. Its output bytes depend on how many it uses, and by default it picks that from the
+machine's cores; a fixed count makes a video the same bytes on every machine (the test hands' videos, and so what
+MediaPipe sees in them, included). Encoding a plan's few hundred frames is not where its time goes."""
+
 
 @dataclass(frozen=True)
 class VideoInfo:
@@ -38,7 +43,7 @@ def _write_mp4(path: str, frames: np.ndarray, fps: float, crf: int) -> None:
         stream.width, stream.height = frames.shape[2], frames.shape[1]
         stream.pix_fmt = "yuv420p"
         stream.profile = "high"
-        stream.options = {"crf": str(crf), "preset": "veryfast"}
+        stream.options = {"crf": str(crf), "preset": "veryfast", "threads": str(ENCODER_THREADS)}
         for rgb in frames:
             for packet in stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")):
                 container.mux(packet)

@@ -6,9 +6,9 @@ frame of every stage of one hand (and size), then the median is taken. bench/ben
 figures over 20 videos per hand. A bound the extractor does not reach yet is an expected failure (strict: the
 test turns red once it is reached, so that the mark goes) whose reason is the figure the subset reached, never a
 looser bound. A bound the subset's figure crosses between CPUs is a non-strict expected failure: MediaPipe's
-landmarks differ a little from one CPU to another (its XNNPACK kernels follow the instruction set), and the stub's
-H.264 bytes with the cores the encoder may use, so the subset's figure falls on either side of such a bound from one
-machine to the next; its reason names the figures seen.
+landmarks differ a little from one CPU to another (its XNNPACK kernels follow the instruction set), so the subset's
+figure falls on either side of such a bound from one machine to the next; its reason names the figures seen. The
+videos themselves are the same bytes on every machine (shared.video.ENCODER_THREADS).
 """
 
 import pytest
@@ -78,7 +78,7 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
     cases(
         HANDS,
         {"p50": "5.5-6.4 cm"},
-        {"stub": "2.4 cm on a Xeon with the encoder and MediaPipe on one core, 2.5 cm on two (2.8 cm before)"},
+        {"stub": "2.53 cm on a Zen 3; 2.4-2.5 cm on a Xeon before the encoder's threads were fixed"},
     ),
 )
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
@@ -94,8 +94,8 @@ def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures],
     "size",
     cases(
         SIZES,
-        {"p5": "4.2-4.8 cm"},
-        {"p95": "3.5 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (the benchmark's six: 2.8-3.4 cm)"},
+        {"p5": "4.1-4.8 cm"},
+        {"p95": "3.5-3.9 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (benchmark's six: 2.8-3.4)"},
     ),
 )
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
@@ -103,7 +103,7 @@ def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], 
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.5-3.7 cm", "p5": "1.8-2.1 cm", "p95": "2.5-3.6 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.3-3.7 cm", "p5": "1.8-2.1 cm", "p95": "2.5-3.6 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
@@ -117,6 +117,6 @@ def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], 
     assert results[hand].extra_events == 0
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {}, {"p50": "14.1-15.3 deg on the subset between runs and CPUs"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {}, {"p50": "14.1-15.4 deg on the subset between runs and CPUs"}))
 def test_robot_fingertip_directions_within_15_degrees_of_the_human(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].fingertip_deg <= 15.0

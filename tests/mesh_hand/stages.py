@@ -5,7 +5,8 @@ A seed fixes the scene (background, skin tone, light, object, table view, camera
 direction `seed % 4`, camera still / pan / shake by `seed % 3`); the hand size only changes the hand, so the three
 percentiles of one seed show the same task. Stage 1 reaches, grasps and lifts; stage 2 (with `with_release`)
 continues from its last frame: place, release, retreat. Rendered videos are cached under the repository's
-`.cache/mesh_hand/`, keyed by the parameters and a hash of this package's source.
+`.cache/mesh_hand/`, keyed by the parameters and a hash of this package's source and of shared/video.py (the
+encoder's settings change the videos' bytes).
 """
 
 import hashlib
@@ -17,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from shared import video as shared_video
 from shared.schemas.common import Intrinsics
 from shared.schemas.stage import HandTruth
-from shared.video import encode_mp4
 from tests.extractor.stub_stages import StubStage
 from tests.mesh_hand.anatomy import HAND_LENGTH_MM, HandDimensions, HandSize, hand_dimensions
 from tests.mesh_hand.camera_path import CameraMotion, camera_path
@@ -194,7 +195,7 @@ def _render_stage(
         path.closure,
         f"mesh-hand/{'reach-grasp-lift' if stage == 1 else 'place-release'}/{layout.approach}/{layout.held.kind}",
     )
-    return StubStage(seed, stage, encode_mp4(np.stack(frames), FPS), truth, depth_png(depth))
+    return StubStage(seed, stage, shared_video.encode_mp4(np.stack(frames), FPS), truth, depth_png(depth))
 
 
 def render_mesh_stages(seed: int, size: HandSize, with_release: bool) -> list[StubStage]:
@@ -233,9 +234,9 @@ def render_mesh_stages(seed: int, size: HandSize, with_release: bool) -> list[St
 
 def _source_hash() -> str:
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        if not path.name.startswith(("test_", "conftest")):
-            digest.update(path.read_bytes())
+    sources = [p for p in Path(__file__).parent.glob("*.py") if not p.name.startswith(("test_", "conftest"))]
+    for path in sorted(sources) + [Path(shared_video.__file__)]:
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
