@@ -86,10 +86,12 @@ class ArtifactResponse(FileResponse):
             self.headers["etag"] = stat.etag
 
     @asynccontextmanager
-    async def _open_file(self) -> AsyncIterator[_StoreFile]:  # type: ignore[override]
+    async def _open_file(self) -> AsyncIterator[tuple[_StoreFile, os.stat_result]]:  # type: ignore[override]
+        # Starlette's own opens self.path; this one streams from the store (the pinned Starlette's signature).
+        assert self.stat_result is not None
         file = _StoreFile(self.store, self.plan_id, str(self.path))
         try:
-            yield file
+            yield file, self.stat_result
         finally:
             with anyio.CancelScope(shield=True):
                 await file.aclose()
