@@ -10,11 +10,13 @@ how big the hand looks in single frames and short runs, which the fit reads as s
 depth is the running median of its neighbours' (DEPTH_MEDIAN_HALF_WINDOW), after the closed stretches are levelled
 (closure_levels).
 
+Every displacement is measured from the first frame, whose own depth would carry MediaPipe's misjudgement of the
+hand's size in that one frame into every frame after it: the frames of the video's start that have not yet moved
+along the ray (START_S, STILL_SIZE) all take their median depth.
+
 With a depth map of the first frame (the paper's MegaSaM depth, or a user's depth camera), the hand's pose and size
 are fitted to the depth over the whole hand's area (depth_fit), and the whole video is scaled so that its start
-lands where the depth map puts the first frame's wrist. Its start is the fit's median wrist depth over the still
-frames of START_S: one frame's fit carries MediaPipe's jitter of a few percent in the hand's size, which the scale
-would pass to every frame.
+lands where the depth map puts the first frame's wrist.
 """
 
 from dataclasses import dataclass
@@ -31,14 +33,21 @@ from shared.errors import InvalidInput
 from shared.schemas.common import HandSide
 
 START_S = 0.5
-"""Seconds at the video's start over which the fit's wrist depth is taken for the first frame's depth map to scale:
-8 frames at the planner's 16 fps. Chosen on the stub's videos (first-frame-depth wrist error 2.38 cm with the
-first frame alone, 2.09 over 5 frames, 2.01 over 8, 2.13 over 12; a line through them instead of the
-median, 2.25-2.39; over 8 frames with STILL_SIZE, 2.09)."""
+"""Seconds at the video's start whose measured frames, while the hand has not moved along the ray (STILL_SIZE), all
+take their median depth: 8 frames at the planner's 16 fps. On the stub's videos the first frame's fitted log depth
+lies a median 3.4% from its video's median (later frames 1.5%), and an exact start would halve the displacement
+error (2.09 -> 1.17 cm: each frame's error less the video's median error). Chosen on the stub's videos, first for
+the depth map's scale alone (first-frame-depth wrist error 2.38 cm with the first frame alone, 2.09 over 5 frames,
+2.01 over 8, 2.13 over 12), then for every video (displacement 2.09 -> 1.81 cm, first-frame depth 1.90 -> 1.91,
+position 2.79 -> 2.84; the first 9 measured frames instead, each of the first 4 given the median of those of them
+that are still, 1.85, 1.88 and 2.77 cm; all 9, moving or not, 1.84, 1.87 and 2.79 cm)."""
 STILL_SIZE = 0.03
-"""Frames of START_S whose palm size in the image differs from the first frame's by more than this (in log) have
-moved along the ray, and their depth is not the start's: a hand that moves from the first frame on keeps its own
-first frame alone."""
+"""Frames of START_S whose palm size in the image differs from the first frame's by more than this (in log) have moved
+along the ray and keep their own depth: a hand that moves from the first frame on keeps its own first frame, or shares
+it with the frames still within STILL_SIZE of it, whose median lies at most half of STILL_SIZE (in log depth: 0.75 cm at
+50 cm) from where the first frame was. The first frame is the reference, as the depth map is of it; against the frames'
+median size instead (which a misjudged first frame does not move): displacement 1.79 cm, position 2.88 cm; 0.05 instead
+of 0.03 against the median: 1.84 cm."""
 
 DEPTH_MEDIAN_HALF_WINDOW = 4
 """Each measured frame's depth, once levelled, is the median of the measured frames' centred on it, up to this
@@ -115,29 +124,35 @@ def lift(
     """Keypoints in the camera frame for a MediaPipe track of the `hand` hand at `fps`, intrinsics `k` (3x3, pixels
     of the track's frames) and optionally the first frame's depth (H, W) in meters, 0 where unknown; the closed
     stretches between `closures` are levelled to the open hand's depth (closure_levels), then every measured frame's
-    depth is the median of its neighbours' (DEPTH_MEDIAN_HALF_WINDOW)."""
+    depth is the median of its neighbours' (DEPTH_MEDIAN_HALF_WINDOW), and the still start's frames take their
+    median (START_S)."""
     fit = fit_hand(track.uv, track.world, track.detected, k, config.hand_length_m, left=hand == "left")
     log_depth = np.log(np.where(fit.measured, fit.keypoints[:, 0, 2], np.nan))
     shifts = np.zeros(len(log_depth)) if closures is None else closure_shifts(log_depth, fit.measured, closures)
     levelled = log_depth + shifts
     medians = smoothing.running_median(levelled, fit.measured, DEPTH_MEDIAN_HALF_WINDOW)
+    start = _still_start(fit.measured, track.uv, fps)
+    if len(start):
+        medians[start] = np.median(levelled[start])
     fit = fit.moved_along_rays(np.exp(shifts + np.where(fit.measured, medians - levelled, 0.0)))
     depth = None
     if depth_m is not None and fit.measured[0]:
         depth = fit_depth(fit.keypoints[0], track.uv[0], fit.hand_length_m, depth_m, k)
     if depth is None:
         return LiftedHand(fit, None)
-    scale = depth.wrist[2] / _start_depth(fit, track.uv, fps)
+    scale = depth.wrist[2] / fit.keypoints[0, 0, 2]
     return LiftedHand(fit.scaled(float(np.clip(scale, *SCALE_RANGE))), depth)
 
 
-def _start_depth(fit: HandFit, uv: np.ndarray, fps: float) -> float:
-    """The fit's wrist depth at the video's start, meters: the median over the measured frames of the first
-    START_S whose palm looks as large in the image as in the first frame (within STILL_SIZE), i.e. that have not
-    yet moved along the ray."""
-    start = np.flatnonzero(fit.measured[: max(1, round(START_S * fps))])
-    still = start[np.abs(np.log(palm_sizes(uv[start]) / palm_sizes(uv[0]))) <= STILL_SIZE]
-    return float(np.exp(np.median(np.log(fit.keypoints[still, 0, 2]))))
+def _still_start(measured: np.ndarray, uv: np.ndarray, fps: float) -> np.ndarray:
+    """Frames (indices) of the video's start that have not yet moved along the ray: the measured frames of the first
+    START_S whose palm looks as large in the image (uv (T, 21, 2), pixels) as in the first of them, within
+    STILL_SIZE."""
+    rows = np.flatnonzero(measured[: max(1, round(START_S * fps))])
+    if not len(rows):
+        return rows
+    sizes = palm_sizes(uv[rows])
+    return rows[np.abs(np.log(sizes / sizes[0])) <= STILL_SIZE]
 
 
 def decode_depth_png(data: bytes, shape: tuple[int, int]) -> np.ndarray:

@@ -78,14 +78,14 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
     cases(
         HANDS,
         {"p50": "5.5-6.4 cm"},
-        {"stub": "2.53 cm on a Zen 3; 2.4-2.5 cm on a Xeon before the encoder's threads were fixed"},
+        {"stub": "2.5-2.6 cm on a Zen 3; 2.4-2.5 cm on a Xeon before the encoder's threads were fixed"},
     ),
 )
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "2.2-2.6 cm", "p50": "3.1-4.0 cm"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "1.7 cm (2.2-2.6 before the still start)", "p50": "3.1-4.0 cm"}))
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
@@ -95,7 +95,7 @@ def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures],
     cases(
         SIZES,
         {"p5": "4.1-4.8 cm"},
-        {"p95": "3.5-3.9 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (benchmark's six: 2.8-3.4)"},
+        {"p95": "3.1-3.9 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (benchmark's six: 2.8-3.8)"},
     ),
 )
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
@@ -103,7 +103,7 @@ def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], 
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.3-3.7 cm", "p5": "1.8-2.1 cm", "p95": "2.5-3.6 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.3-3.7 cm", "p5": "1.7-2.1 cm", "p95": "2.5-3.6 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015

@@ -34,6 +34,12 @@ def track_of(truth: np.ndarray) -> HandTrack:
     return HandTrack(uv, world, np.ones(len(truth)), np.ones(len(truth), bool), 0.0)
 
 
+def shrink(track: HandTrack, frame: int, factor: float) -> None:
+    """Shrink one frame's 2D keypoints about their centre: MediaPipe misjudging the hand's size there."""
+    centre = track.uv[frame].mean(axis=0)
+    track.uv[frame] = centre + factor * (track.uv[frame] - centre)
+
+
 @pytest.mark.parametrize("hand", ["right", "left"])
 def test_the_models_own_keypoints_are_lifted_exactly(hand: str) -> None:
     truth = model_hand(left=hand == "left")
@@ -68,13 +74,37 @@ def test_a_frame_whose_landmarks_shrank_keeps_its_neighbours_depth() -> None:
     """MediaPipe misjudges a hand's size in single frames; the fit would read the shrink as the hand moving away."""
     truth = model_hand(12)
     track = track_of(truth)
-    centre = track.uv[6].mean(axis=0)
-    track.uv[6] = centre + 0.85 * (track.uv[6] - centre)
+    shrink(track, 6, 0.85)
     fitted = fit_hand(track.uv, track.world, track.detected, K)
     assert fitted.keypoints[6, 0, 2] - truth[6, 0, 2] > 0.06
     lifted = lift(track, K, "right", FPS)
     assert abs(lifted.keypoints[6, 0, 2] - truth[6, 0, 2]) < 0.025
     np.testing.assert_allclose(lifted.keypoints[[0, 11]], truth[[0, 11]], atol=3e-3)
+
+
+def test_a_still_start_gives_the_first_frame_its_median_depth() -> None:
+    """Every displacement is measured from the first frame: MediaPipe misjudging the hand's size there by 2% would
+    move the whole trajectory by a centimetre. (A hand moving along the ray from the first frame on keeps its own
+    first frame: the models' own keypoints are lifted exactly above.)"""
+    moving = model_hand(10)
+    truth = np.concatenate([np.repeat(moving[:1], 8, axis=0), moving])  # still for START_S, then moving
+    track = track_of(truth)
+    shrink(track, 0, 0.98)
+    fitted = fit_hand(track.uv, track.world, track.detected, K)
+    assert fitted.keypoints[0, 0, 2] - truth[0, 0, 2] > 0.007
+    lifted = lift(track, K, "right", FPS)
+    assert abs(lifted.keypoints[0, 0, 2] - truth[0, 0, 2]) < 0.002
+    np.testing.assert_allclose(lifted.keypoints[8:], truth[8:], atol=3e-3)
+
+
+def test_a_hand_first_seen_after_the_start_is_lifted() -> None:
+    truth = model_hand(14)
+    track = track_of(truth)
+    detected = np.arange(14) >= 9  # none of START_S's frames
+    uv, world = track.uv.copy(), track.world.copy()
+    uv[~detected], world[~detected] = np.nan, np.nan
+    lifted = lift(HandTrack(uv, world, track.confidence, detected, 0.0), K, "right", FPS)
+    np.testing.assert_allclose(lifted.keypoints[detected], truth[detected], atol=3e-3)
 
 
 def test_a_frame_no_hand_explains_is_not_measured() -> None:
