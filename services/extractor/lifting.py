@@ -39,15 +39,16 @@ lies a median 3.4% from its video's median (later frames 1.5%), and an exact sta
 error (2.09 -> 1.17 cm: each frame's error less the video's median error). Chosen on the stub's videos, first for
 the depth map's scale alone (first-frame-depth wrist error 2.38 cm with the first frame alone, 2.09 over 5 frames,
 2.01 over 8, 2.13 over 12), then for every video (displacement 2.09 -> 1.81 cm, first-frame depth 1.90 -> 1.91,
-position 2.79 -> 2.84; the first 9 measured frames instead, each of the first 4 given the median of those of them
-that are still, 1.85, 1.88 and 2.77 cm; all 9, moving or not, 1.84, 1.87 and 2.79 cm)."""
+position 2.79 -> 2.84; over 0.3, 0.75 and 1 s: 1.97, 1.88 and 1.86 cm; the first 9 measured frames instead, each of
+the first 4 given the median of those of them that are still, 1.85, 1.88 and 2.77 cm; all 9, moving or not, 1.84,
+1.87 and 2.79 cm)."""
 STILL_SIZE = 0.03
-"""Frames of START_S whose palm size in the image differs from the first frame's by more than this (in log) have moved
-along the ray and keep their own depth: a hand that moves from the first frame on keeps its own first frame, or shares
-it with the frames still within STILL_SIZE of it, whose median lies at most half of STILL_SIZE (in log depth: 0.75 cm at
-50 cm) from where the first frame was. The first frame is the reference, as the depth map is of it; against the frames'
-median size instead (which a misjudged first frame does not move): displacement 1.79 cm, position 2.88 cm; 0.05 instead
-of 0.03 against the median: 1.84 cm."""
+"""Frames of START_S whose palm size in the image differs from the first frame's by more than this (in log) have
+moved along the ray and keep their own depth: a hand that moves from the first frame on keeps its own first frame,
+or shares it with the frames still within STILL_SIZE of it, whose median lies at most half of STILL_SIZE (in log
+depth: 0.75 cm at 50 cm) from where the first frame was. The first frame is the reference, as the depth map is of
+it; against the frames' median size instead (which a misjudged first frame does not move): displacement 1.79 cm,
+position 2.88 cm; 0.05 instead of 0.03 against the median: 1.84 cm."""
 
 DEPTH_MEDIAN_HALF_WINDOW = 4
 """Each measured frame's depth, once levelled, is the median of the measured frames' centred on it, up to this
