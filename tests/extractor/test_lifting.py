@@ -40,6 +40,13 @@ def shrink(track: HandTrack, frame: int, factor: float) -> None:
     track.uv[frame] = centre + factor * (track.uv[frame] - centre)
 
 
+def seen_only(track: HandTrack, detected: np.ndarray) -> HandTrack:
+    """The track with the frames not `detected` (T,) lost, NaN as MediaPipe leaves them."""
+    uv, world = track.uv.copy(), track.world.copy()
+    uv[~detected], world[~detected] = np.nan, np.nan
+    return HandTrack(uv, world, track.confidence, detected, 0.0)
+
+
 @pytest.mark.parametrize("hand", ["right", "left"])
 def test_the_models_own_keypoints_are_lifted_exactly(hand: str) -> None:
     truth = model_hand(left=hand == "left")
@@ -101,9 +108,7 @@ def test_a_hand_first_seen_after_the_start_is_lifted() -> None:
     truth = model_hand(14)
     track = track_of(truth)
     detected = np.arange(14) >= 9  # none of START_S's frames
-    uv, world = track.uv.copy(), track.world.copy()
-    uv[~detected], world[~detected] = np.nan, np.nan
-    lifted = lift(HandTrack(uv, world, track.confidence, detected, 0.0), K, "right", FPS)
+    lifted = lift(seen_only(track, detected), K, "right", FPS)
     np.testing.assert_allclose(lifted.keypoints[detected], truth[detected], atol=3e-3)
 
 
@@ -131,9 +136,7 @@ def test_undetected_frames_stay_nan() -> None:
     track = track_of(truth)
     detected = track.detected.copy()
     detected[[0, 5]] = False
-    uv, world = track.uv.copy(), track.world.copy()
-    uv[~detected], world[~detected] = np.nan, np.nan
-    lifted = lift(HandTrack(uv, world, track.confidence, detected, 0.0), K, "right", FPS)
+    lifted = lift(seen_only(track, detected), K, "right", FPS)
     assert np.isnan(lifted.keypoints[[0, 5]]).all() and np.isfinite(lifted.keypoints[detected]).all()
     assert not lifted.measured[[0, 5]].any() and lifted.measured[detected].all()
 
