@@ -22,6 +22,10 @@ from shared.settings import get_settings
 
 EXAMPLE_IMAGE = Path(__file__).resolve().parent.parent / "examples" / "tabletop.png"
 EXAMPLE_INSTRUCTION = "pick up the red cup and lift it"
+EXAMPLE_SEED = 7
+"""The demo's plan seed. The stub planner's hand path follows the seed, and with the Panda's default calibration a
+few seeds leave the start of the reach out of the robot's reach (1 of 26 on the example image, 422): the demo, and
+scripts/compose_test.sh, which uses the same seed, must show the whole chain succeeding every time."""
 INPUT_ERRORS = (400, 413, 415, 422)
 """Answers that mean the request's input was wrong: a usage error, like a bad value caught here."""
 
@@ -52,7 +56,7 @@ def _serve(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     with Stack(port=free_port()) as stack:
         api = Client(stack.url, get_settings().api_key)
-        submitted = api.submit(EXAMPLE_IMAGE, [EXAMPLE_INSTRUCTION], robot="franka_panda")
+        submitted = api.submit(EXAMPLE_IMAGE, [EXAMPLE_INSTRUCTION], robot="franka_panda", seed=EXAMPLE_SEED)
         commands.announce(api, submitted)
         return commands.report(api, api.wait(submitted["id"]), Path(args.out))
 

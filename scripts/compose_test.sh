@@ -309,7 +309,8 @@ wait_for_health() {
 run_plan() {
   local image plan id status deadline
   image=$(example_image)
-  plan=$(api POST /v1/plans -F "image=@$image;type=image/png" -F "instruction=pick up the cup") ||
+  # cli.main.EXAMPLE_SEED: a seed whose plan the Panda's default calibration reaches (some seeds' plans it cannot).
+  plan=$(api POST /v1/plans -F "image=@$image;type=image/png" -F "instruction=pick up the cup" -F seed=7) ||
     die "POST /v1/plans: $plan"
   id=$(json_field id <<<"$plan")
   log "plan $id accepted; waiting for it to succeed (at most ${PLAN_TIMEOUT_S}s)"

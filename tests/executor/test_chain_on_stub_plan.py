@@ -6,16 +6,24 @@ aligned wrist path within the residuals the IK report gives."""
 from collections.abc import Callable, Iterator
 from functools import cache
 
+import cv2
 import pytest
 
+from cli.main import EXAMPLE_IMAGE, EXAMPLE_INSTRUCTION, EXAMPLE_SEED
 from services.executor.errors import ExecutionFailed
 from services.executor.execute import execute
 from services.executor.model import load_robot
 from services.executor.robots import PROFILES
 from services.extractor.pipeline import Extractor
+from services.planner.backends.base import FPS, StageInput
+from services.planner.backends.stub.backend import StubBackend
+from services.planner.seeds import stage_seed
+from shared.geometry import default_intrinsics
 from shared.schemas.commands import ExecutionRequest
+from shared.schemas.common import Intrinsics
 from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
+from shared.video import encode_mp4
 from tests.executor.command_checks import check_follows_aligned_path, check_limits
 from tests.extractor.stub_stages import make_stages
 
@@ -79,3 +87,30 @@ def test_stub_plan_commands_follow_the_aligned_wrist_path(
     assert commands.collisions.colliding_points == 0 and commands.collisions.table_height_source == "profile"
     check_limits(robot, commands, None)
     check_follows_aligned_path(robot, trajectory, commands)
+
+
+@pytest.mark.parametrize("instruction", [EXAMPLE_INSTRUCTION, "pick up the cup"])  # `lvp demo`'s, compose_test's
+def test_the_demo_plan_executes_on_the_panda_with_its_default_calibration(instruction: str) -> None:
+    """`make demo` and the compose test plan the example image with EXAMPLE_SEED and the default intrinsics."""
+    image = cv2.cvtColor(cv2.imread(str(EXAMPLE_IMAGE)), cv2.COLOR_BGR2RGB)
+    stage = StageInput(
+        stage=1,
+        num_stages=1,
+        instruction=instruction,
+        image=image,
+        history=None,
+        seed=stage_seed(EXAMPLE_SEED, 1),
+        steps=40,
+        text_guidance=2.0,
+        history_guidance=1.5,
+        previous_state={},
+        intrinsics=Intrinsics(**default_intrinsics(image.shape[1], image.shape[0])),
+    )
+    out = StubBackend().generate(stage, lambda fraction: None)
+    extractor = Extractor(get_settings().hand_model)
+    try:
+        trajectory = extractor.extract(encode_mp4(out.frames, FPS), None)
+    finally:
+        extractor.close()
+    commands = execute(ExecutionRequest(trajectory=trajectory, robot="franka_panda"))
+    assert commands.status == "succeeded"
