@@ -6,6 +6,7 @@ In mediapipe 1.2.3 the label names the subject's hand in an un-mirrored image (a
 was checked on the stub planner's rendered right hand. The label is a guess from appearance, and on hands it was
 not trained on it is often wrong or unsure (scores of 0.5-0.7, whole videos labelled the other side), so it never
 decides alone which detections are kept: the hand is followed by continuity (HandKeypointDetector.track).
+Continuity also finds the frames whose landmarks are the hand's mirror image (mirrored_frames).
 """
 
 import time
@@ -35,6 +36,18 @@ RESET_GAP_MS = 1000
 LINK_HAND_SIZES = 1.5
 """A detection continues a hand when its keypoints lie within this many hand sizes (wrist to middle MCP) of the
 hand's last detection, on average: a hand moves far less between frames, two hands seldom overlap that much."""
+
+
+MIRROR_SWAP = np.r_[0:5, 17:21, 13:17, 9:13, 5:9]
+"""The keypoint order of a mirrored read: wrist and thumb as they are, the index and little finger chains swapped
+and the middle and ring finger chains swapped."""
+FINGERS = np.arange(5, NUM_KEYPOINTS)
+"""The four fingers' keypoints, MCP to tip: what a mirrored read moves from one side of the hand to the other."""
+MIRROR_MATCH = 0.5
+"""A detection is the mirror image of the one before it when, with its fingers' labels swapped (MIRROR_SWAP), they
+lie nearer the previous detection's than this share of their distance as labelled. A real hand cannot turn its
+index to where its little finger was between two frames; a mirrored read moves them there at once. On the stub's
+videos the mirrored reads' swapped distances were 0.05-0.18 of a hand size against 0.18-0.52 as labelled."""
 
 
 @dataclass(frozen=True)
@@ -210,6 +223,36 @@ def _distance(a: Detection, b: Detection) -> float:
     """Mean keypoint distance of two detections over the first one's size (its wrist to middle MCP)."""
     size = max(float(np.linalg.norm(a.uv[9] - a.uv[0])), 1.0)
     return float(np.linalg.norm(a.uv - b.uv, axis=1).mean()) / size
+
+
+def mirrored_frames(track: HandTrack) -> np.ndarray:
+    """(T,) bool: the detected frames whose landmarks MediaPipe read as the mirror image of the hand (its index
+    where the little finger is, its thumb beyond the little finger), whatever the hand's label there.
+
+    A closed pinch seen from the side looks nearly the same either way round, and MediaPipe flips between the two
+    reads: on the stub's videos it read 58 of 1176 frames mirrored, most of them in a hold, where the mirrored
+    thumb and index tips lie far apart (a closed pinch read 0.8 of open: a close event 14 frames late). The
+    detections are split where consecutive ones are each other's mirror image (MIRROR_MATCH), which alternates
+    two reads; of the two, the one whose handedness scores for the requested side sum lower is the mirrored one.
+    Only that comparison within one video uses the label: its level says little on a hand MediaPipe was not
+    trained on. A rule on the level itself (a score 0.3 below the video's median; as good on the stub) took the
+    open hand for mirrored in a mesh hand video whose labels read 0.2-0.5 open and 0.97 closed."""
+    rows = np.flatnonzero(track.detected)
+    flipped = np.zeros(track.frames, bool)
+    state = False
+    for before, after in zip(rows, rows[1:]):
+        state ^= _mirror_images(track.uv[before], track.uv[after])
+        flipped[after] = state
+    scores = track.confidence[rows]
+    first_read_mirrored = scores[flipped[rows]].sum() > scores[~flipped[rows]].sum()
+    return track.detected & (flipped != first_read_mirrored)
+
+
+def _mirror_images(before: np.ndarray, after: np.ndarray) -> bool:
+    """Whether detection `after` (21, 2) is the mirror image of `before` (MIRROR_MATCH)."""
+    labelled = np.linalg.norm(after[FINGERS] - before[FINGERS], axis=1).mean()
+    swapped = np.linalg.norm(after[MIRROR_SWAP[FINGERS]] - before[FINGERS], axis=1).mean()
+    return bool(swapped < MIRROR_MATCH * labelled)
 
 
 def _track_of(picked: list[Detection | None], spent: float) -> HandTrack:

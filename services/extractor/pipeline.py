@@ -32,7 +32,7 @@ from services.extractor.assemble import (
     build_trajectory,
 )
 from services.extractor.closure_levels import Closures
-from services.extractor.keypoints import HandKeypointDetector, HandTrack
+from services.extractor.keypoints import HandKeypointDetector, HandTrack, mirrored_frames
 from services.extractor.lifting import LiftConfig, camera_matrix, decode_depth_png, lift, palm_sizes
 from services.extractor.retarget_gripper import GraspCandidateSource, grasp_events, retarget_gripper
 from services.extractor.retarget_hand import InspireRetargeter, RetargetConfig
@@ -143,7 +143,8 @@ class Extractor:
         count = track.frames
         kmat = camera_matrix(k.fx, k.fy, k.cx, k.cy)
         # Every closure, at any speed: it shrinks MediaPipe's hand whether or not it is a grasp.
-        _, closures = grasp_events(_image_aperture_ratio(track, track.detected), np.zeros(count), fps, track.detected)
+        seen = _aperture_frames(track, track.detected)
+        _, closures = grasp_events(_image_aperture_ratio(track, seen), np.zeros(count), fps, seen)
         lifted = lift(track, kmat, hand, fps, depth_m, self.config.lift, Closures(closures, fps))
         motion = camera_motion.camera_poses(o.background, kmat)
         measured = lifted.measured
@@ -167,9 +168,17 @@ class Extractor:
         human = _mirrored(keypoints, hand)
         dexterous = self.retargeter.retarget(human, orientation.palm_rotations(human))
         speed = np.linalg.norm(np.gradient(keypoints[:, 0], axis=0), axis=1) * fps
-        ratio = _image_aperture_ratio(track, measured)
+        seen = _aperture_frames(track, measured)
         gripper = retarget_gripper(
-            keypoints, palm, speed, ratio, lifted.palm_size_m, hand, fps, grasp_candidates, measured
+            keypoints,
+            palm,
+            speed,
+            _image_aperture_ratio(track, seen),
+            lifted.palm_size_m,
+            hand,
+            fps,
+            grasp_candidates,
+            seen,
         )
         return build_trajectory(
             Reconstruction(
@@ -211,6 +220,15 @@ class Extractor:
         if intrinsics is None:
             return Intrinsics(**default_intrinsics(width, height)), "default"
         return intrinsics, source or "request"
+
+
+def _aperture_frames(track: HandTrack, measured: np.ndarray) -> np.ndarray:
+    """The `measured` frames (T,) whose thumb and index tips are the hand's: not a mirrored read, which puts them on
+    either side of the little finger (keypoints.mirrored_frames). Such frames still place the hand (its size and
+    palm in the image are about right) and their aperture is filled in from the others; where every measured frame
+    is a mirrored read, those are all there is."""
+    kept = measured & ~mirrored_frames(track)
+    return kept if kept.any() else measured
 
 
 def _image_aperture_ratio(track: HandTrack, measured: np.ndarray) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Grasp intent comes from the thumb-index aperture in units of the hand's own palm size (so a scale error of the
 monocular lift does not move the thresholds; the pipeline measures it in the image, see
-pipeline._image_aperture_ratio) and from the hand's speed:
+pipeline._image_aperture_ratio, filled in over MediaPipe's mirrored reads, pipeline._aperture_frames) and from the
+hand's speed:
 - the hand is closed while the aperture, median-filtered over STATE_FILTER_FRAMES, stays below CLOSE_SHARE of
   the hand's open level and open again once it rises above OPEN_SHARE of it (hysteresis: noise around one
   threshold cannot flicker the state); the open level is the video's own (OPEN_LEVEL_PERCENTILE), since how wide a

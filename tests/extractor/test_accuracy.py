@@ -24,7 +24,8 @@ SIZES = ["p5", "p95"]
 
 def cases(names: list[str], not_yet: dict[str, str], either_side: dict[str, str] | None = None) -> list:
     """Parameters `names`: those in `not_yet` strict expected failures, those in `either_side` non-strict ones, each
-    with the figures the subset reached (on the Zen 3 and the Xeon of the README's extractor tables) as its reason."""
+    with the figures the subset reached (on the Zen 3, the Xeon and the first-generation Zen of the README's extractor
+    tables) as its reason."""
     either_side = either_side or {}
     out = []
     for n in names:
@@ -61,7 +62,7 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3-88.8%, measured 84.2-85.2%"}))
+@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3-88.8%, measured 83.7-85.2%"}))
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     results: dict[str, Figures], hand: str
 ) -> None:
@@ -77,15 +78,20 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
     "hand",
     cases(
         HANDS,
-        {"p50": "5.5-6.4 cm"},
-        {"stub": "2.5-2.6 cm on a Zen 3; 2.4-2.5 cm on a Xeon before the encoder's threads were fixed"},
+        {"p50": "5.4-6.4 cm"},
+        {
+            "stub": "2.5-2.6 cm on a Zen 3, 2.75 cm on a first-generation Zen; 2.4-2.5 cm on a Xeon before the "
+            "encoder's threads were fixed"
+        },
     ),
 )
 def test_true_intrinsics_position_within_2_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].position_m <= 0.025
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"stub": "1.7 cm (2.2-2.6 before the still start)", "p50": "3.1-4.0 cm"}))
+@pytest.mark.parametrize(
+    "hand", cases(HANDS, {"stub": "1.7-1.8 cm (2.2-2.6 before the still start)", "p50": "3.1-4.0 cm"})
+)
 def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].displacement_m <= 0.015
 
@@ -95,7 +101,10 @@ def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures],
     cases(
         SIZES,
         {"p5": "4.1-4.8 cm"},
-        {"p95": "3.1-3.9 cm on the subset's two videos on a Zen 3, 1.8-2.4 cm on a Xeon (benchmark's six: 2.8-3.8)"},
+        {
+            "p95": "3.1-3.9 cm on the subset's two videos on a Zen 3, 2.8 cm on a first-generation Zen, 1.8-2.4 cm "
+            "on a Xeon (benchmark's six: 2.8-3.8)"
+        },
     ),
 )
 def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], size: str) -> None:
@@ -103,7 +112,7 @@ def test_other_hand_sizes_displacement_within_2_cm(results: dict[str, Figures], 
 
 
 @pytest.mark.parametrize(
-    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.3-3.7 cm", "p5": "1.7-2.1 cm", "p95": "2.5-3.6 cm"})
+    "hand", cases(HANDS + SIZES, {"stub": "1.7-2.2 cm", "p50": "2.3-3.7 cm", "p5": "1.7-2.1 cm", "p95": "2.5-3.9 cm"})
 )
 def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], hand: str) -> None:
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
