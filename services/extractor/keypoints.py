@@ -238,21 +238,14 @@ def mirrored_frames(track: HandTrack) -> np.ndarray:
     trained on. A rule on the level itself (a score 0.3 below the video's median; as good on the stub) took the
     open hand for mirrored in a mesh hand video whose labels read 0.2-0.5 open and 0.97 closed."""
     rows = np.flatnonzero(track.detected)
+    before, after = track.uv[rows[:-1]], track.uv[rows[1:]]
+    labelled = np.linalg.norm(after[:, FINGERS] - before[:, FINGERS], axis=-1).mean(axis=1)
+    swapped = np.linalg.norm(after[:, MIRROR_SWAP[FINGERS]] - before[:, FINGERS], axis=-1).mean(axis=1)
     flipped = np.zeros(track.frames, bool)
-    state = False
-    for before, after in zip(rows, rows[1:]):
-        state ^= _mirror_images(track.uv[before], track.uv[after])
-        flipped[after] = state
+    flipped[rows[1:]] = np.cumsum(swapped < MIRROR_MATCH * labelled) % 2 == 1
     scores = track.confidence[rows]
     first_read_mirrored = scores[flipped[rows]].sum() > scores[~flipped[rows]].sum()
     return track.detected & (flipped != first_read_mirrored)
-
-
-def _mirror_images(before: np.ndarray, after: np.ndarray) -> bool:
-    """Whether detection `after` (21, 2) is the mirror image of `before` (MIRROR_MATCH)."""
-    labelled = np.linalg.norm(after[FINGERS] - before[FINGERS], axis=1).mean()
-    swapped = np.linalg.norm(after[MIRROR_SWAP[FINGERS]] - before[FINGERS], axis=1).mean()
-    return bool(swapped < MIRROR_MATCH * labelled)
 
 
 def _track_of(picked: list[Detection | None], spent: float) -> HandTrack:
