@@ -143,7 +143,8 @@ class Extractor:
         count = track.frames
         kmat = camera_matrix(k.fx, k.fy, k.cx, k.cy)
         # Every closure, at any speed: it shrinks MediaPipe's hand whether or not it is a grasp.
-        seen = _aperture_frames(track, track.detected)
+        mirrored = mirrored_frames(track)
+        seen = _aperture_frames(track.detected, mirrored)
         _, closures = grasp_events(_image_aperture_ratio(track, seen), np.zeros(count), fps, seen)
         lifted = lift(track, kmat, hand, fps, depth_m, self.config.lift, Closures(closures, fps))
         motion = camera_motion.camera_poses(o.background, kmat)
@@ -168,18 +169,9 @@ class Extractor:
         human = _mirrored(keypoints, hand)
         dexterous = self.retargeter.retarget(human, orientation.palm_rotations(human))
         speed = np.linalg.norm(np.gradient(keypoints[:, 0], axis=0), axis=1) * fps
-        seen = _aperture_frames(track, measured)
-        gripper = retarget_gripper(
-            keypoints,
-            palm,
-            speed,
-            _image_aperture_ratio(track, seen),
-            lifted.palm_size_m,
-            hand,
-            fps,
-            grasp_candidates,
-            seen,
-        )
+        seen = _aperture_frames(measured, mirrored)
+        ratio = _image_aperture_ratio(track, seen)
+        gripper = retarget_gripper(keypoints, palm, speed, ratio, lifted.palm_size_m, hand, fps, grasp_candidates, seen)
         return build_trajectory(
             Reconstruction(
                 fps=fps,
@@ -222,12 +214,12 @@ class Extractor:
         return intrinsics, source or "request"
 
 
-def _aperture_frames(track: HandTrack, measured: np.ndarray) -> np.ndarray:
-    """The `measured` frames (T,) whose thumb and index tips are the hand's: not a mirrored read, which puts them on
-    either side of the little finger (keypoints.mirrored_frames). Such frames still place the hand (its size and
-    palm in the image are about right) and their aperture is filled in from the others; where every measured frame
-    is a mirrored read, those are all there is."""
-    kept = measured & ~mirrored_frames(track)
+def _aperture_frames(measured: np.ndarray, mirrored: np.ndarray) -> np.ndarray:
+    """The `measured` frames (T,) whose thumb and index tips are the hand's: not `mirrored` (T,), a mirrored read,
+    which puts them on either side of the little finger (keypoints.mirrored_frames). Such frames still place the
+    hand (its size and palm in the image are about right) and their aperture is filled in from the others; where
+    every measured frame is a mirrored read, those are all there is."""
+    kept = measured & ~mirrored
     return kept if kept.any() else measured
 
 

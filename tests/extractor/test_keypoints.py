@@ -84,7 +84,7 @@ def test_a_hold_read_mirrored_stays_closed() -> None:
     for t in range(27, 41):
         track.uv[t] = mirrored_read(open_hand.uv[t])
     track.confidence[27:41] = 0.2
-    seen = _aperture_frames(track, track.detected)
+    seen = _aperture_frames(track.detected, mirrored_frames(track))
     ratio = _image_aperture_ratio(track, seen)
     closed, events = grasp_events(ratio, np.zeros(FRAMES), FPS, seen)
     assert [kind for _, kind in events] == ["close"] and abs(events[0][0] - 24) <= 2, events

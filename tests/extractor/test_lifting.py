@@ -10,7 +10,7 @@ from services.extractor import hand_skeleton as skeleton
 from services.extractor.depth_fit import fit_depth, surface_depth
 from services.extractor.hand_fit import fit_hand
 from services.extractor.keypoints import HandTrack
-from services.extractor.lifting import LiftConfig, camera_matrix, decode_depth_png, lift
+from services.extractor.lifting import LiftConfig, LiftedHand, camera_matrix, decode_depth_png, lift
 from shared.errors import InvalidInput
 from shared.geometry import palm_frame, project
 
@@ -38,6 +38,17 @@ def shrink(track: HandTrack, frame: int, factor: float) -> None:
     """Shrink one frame's 2D keypoints about their centre: MediaPipe misjudging the hand's size there."""
     centre = track.uv[frame].mean(axis=0)
     track.uv[frame] = centre + factor * (track.uv[frame] - centre)
+
+
+def depth_errors_of_a_shrink(truth: np.ndarray, frame: int, factor: float) -> tuple[float, LiftedHand, float]:
+    """The model hand's track with one frame shrunk (`shrink`): that frame's wrist depth error (m) as fitted alone,
+    the lifted hand, and its wrist depth error there once lifted."""
+    track = track_of(truth)
+    shrink(track, frame, factor)
+    fitted = fit_hand(track.uv, track.world, track.detected, K)
+    lifted = lift(track, K, "right", FPS)
+    true_depth = truth[frame, 0, 2]
+    return fitted.keypoints[frame, 0, 2] - true_depth, lifted, lifted.keypoints[frame, 0, 2] - true_depth
 
 
 def seen_only(track: HandTrack, detected: np.ndarray) -> HandTrack:
@@ -80,12 +91,9 @@ def test_one_misplaced_landmark_does_not_tilt_the_hand() -> None:
 def test_a_frame_whose_landmarks_shrank_keeps_its_neighbours_depth() -> None:
     """MediaPipe misjudges a hand's size in single frames; the fit would read the shrink as the hand moving away."""
     truth = model_hand(12)
-    track = track_of(truth)
-    shrink(track, 6, 0.85)
-    fitted = fit_hand(track.uv, track.world, track.detected, K)
-    assert fitted.keypoints[6, 0, 2] - truth[6, 0, 2] > 0.06
-    lifted = lift(track, K, "right", FPS)
-    assert abs(lifted.keypoints[6, 0, 2] - truth[6, 0, 2]) < 0.025
+    fitted_error, lifted, lifted_error = depth_errors_of_a_shrink(truth, 6, 0.85)
+    assert fitted_error > 0.06
+    assert abs(lifted_error) < 0.025
     np.testing.assert_allclose(lifted.keypoints[[0, 11]], truth[[0, 11]], atol=3e-3)
 
 
@@ -95,12 +103,9 @@ def test_a_still_start_gives_the_first_frame_its_median_depth() -> None:
     first frame: the models' own keypoints are lifted exactly above.)"""
     moving = model_hand(10)
     truth = np.concatenate([np.repeat(moving[:1], 8, axis=0), moving])  # still for START_S, then moving
-    track = track_of(truth)
-    shrink(track, 0, 0.98)
-    fitted = fit_hand(track.uv, track.world, track.detected, K)
-    assert fitted.keypoints[0, 0, 2] - truth[0, 0, 2] > 0.007
-    lifted = lift(track, K, "right", FPS)
-    assert abs(lifted.keypoints[0, 0, 2] - truth[0, 0, 2]) < 0.002
+    fitted_error, lifted, lifted_error = depth_errors_of_a_shrink(truth, 0, 0.98)
+    assert fitted_error > 0.007
+    assert abs(lifted_error) < 0.002
     np.testing.assert_allclose(lifted.keypoints[8:], truth[8:], atol=3e-3)
 
 
