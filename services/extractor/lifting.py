@@ -61,7 +61,7 @@ neighbours (a centred Savitzky-Golay over the log depth, 5-17 frames: displaceme
 on the stub's videos (MediaPipe's landmarks of one run; 2 to 12 a side with the ends held: displacement 2.19 ->
 1.97-2.10 cm, first-frame depth 2.11 -> 1.90-1.99 cm, position 2.95 -> 2.79-3.00 cm, the longer windows lowering
 the displacement and raising the position; 4 a side, centred: 2.07, 1.90 and 2.81 cm); the benchmark's figures on
-both hands, before and after, are in the README."""
+both hands, before and after, are in docs/extractor-accuracy.md."""
 
 PALM_PAIRS = ((0, 5), (0, 9), (0, 13), (0, 17), (5, 17))
 """Keypoint pairs of the rigid palm whose mean length measures a hand's size (wrist to knuckles, knuckle span)."""

@@ -24,8 +24,8 @@ SIZES = ["p5", "p95"]
 
 def cases(names: list[str], not_yet: dict[str, str], either_side: dict[str, str] | None = None) -> list:
     """Parameters `names`: those in `not_yet` strict expected failures, those in `either_side` non-strict ones, each
-    with the figures the subset reached (on the Zen 3, the Xeon and the first-generation Zen of the README's extractor
-    tables) as its reason."""
+    with the figures the subset reached (on the Zen 3, the Xeon and the first-generation Zen of
+    docs/extractor-accuracy.md) as its reason."""
     either_side = either_side or {}
     out = []
     for n in names:
