@@ -12,7 +12,8 @@ frame's depth. Prints issue 10's figures next to their bounds:
   percentile hands separately (their displacement error bound is 2 cm);
 - with the first frame's depth: median wrist position error, for every hand size;
 - grasp event offsets, robot fingertip direction error;
-- whole extraction of one 49-frame 832x480 stage in frames/s on one core, next to MediaPipe's share.
+- whole extraction of one 49-frame 832x480 stage in frames/s on one core, and the time per frame of each of
+  its steps (decoding, MediaPipe, background tracking, reconstruction).
 
     OMP_NUM_THREADS=1 taskset -c 0 python bench/bench_extractor.py [SEEDS] [SIZE_SEEDS]
 """
@@ -78,26 +79,37 @@ def report(name: str, f: Figures, displacement_bound: str, full: bool) -> None:
 
 
 def speed(extractor: Extractor, stage: StubStage, name: str) -> None:
-    best, best_cpu, mediapipe_ms = float("inf"), float("inf"), float("inf")
+    best, best_cpu = float("inf"), float("inf")
+    parts: dict[str, float] = {}
     for _ in range(SPEED_RUNS):
         # Extractor.extract's own steps, timed around the MediaPipe share it records. CPU time (of every thread of
         # the process, all on the one core) beside wall time: on a machine busy with other work, the wall time
         # counts the waits for the core as well.
         started, started_cpu = time.perf_counter(), time.process_time()
         frames = decode_frames(stage.video)
+        decoded = time.perf_counter()
         obs = extractor.observe(frames, stage.truth.fps, "right")
+        observed = time.perf_counter()
         doc = extractor.reconstruct(obs, stage.truth.intrinsics, "request")
-        elapsed, cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        finished, cpu = time.perf_counter(), time.process_time() - started_cpu
         best_cpu = min(best_cpu, cpu)
-        if elapsed < best:
-            best, mediapipe_ms = elapsed, 1000 * obs.track.landmarker_s / doc.frame_count
+        if finished - started < best:
+            best = finished - started
+            mediapipe = obs.track.landmarker_s
+            parts = {
+                "of which decoding per frame": decoded - started,
+                "of which MediaPipe per frame": mediapipe,
+                "of which background tracking and hand following per frame": observed - decoded - mediapipe,
+                "of which reconstruction (fit to retargeting) per frame": finished - observed,
+            }
     print(
         f"extractor speed, one core, one {doc.frame_count}-frame {doc.width}x{doc.height} {name} stage (best of "
         f"{SPEED_RUNS}; load average {os.getloadavg()[0]:.1f}):"
     )
     row("whole extraction", doc.frame_count / best, "frames/s", ">= 30")
     row("whole extraction per frame", 1000 * best / doc.frame_count, "ms")
-    row("of which MediaPipe per frame", mediapipe_ms, "ms")
+    for part, seconds in parts.items():
+        row(part, 1000 * seconds / doc.frame_count, "ms")
     row("whole extraction, CPU time", doc.frame_count / best_cpu, "frames/s", ">= 30")
 
 
