@@ -47,3 +47,28 @@ def default_intrinsics(width: int, height: int, hfov_deg: float = DEFAULT_HFOV_D
     """fx = fy from the horizontal field of view, principal point at the image centre."""
     f = (width / 2) / np.tan(np.radians(hfov_deg) / 2)
     return {"fx": float(f), "fy": float(f), "cx": width / 2, "cy": height / 2}
+
+
+FIELD_OF_VIEW_DEG = (1.0, 170.0)
+"""The fields of view across an image's longer side that pinhole intrinsics may give it, degrees. A 2000 mm telephoto
+lens on a full-frame sensor sees about 1 degree, a rectilinear ultra-wide about 120. Beyond these the numbers are in
+another unit: a phone's focal length in millimetres (about 4) read as pixels gives nearly 180."""
+
+
+def intrinsics_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int) -> str | None:
+    """Why pinhole intrinsics (pixels) cannot be those of a `width` x `height` image, or None: the field of view each
+    focal length gives across the image's longer side must lie within FIELD_OF_VIEW_DEG, and the principal point
+    within one image size of the image."""
+    low, high = FIELD_OF_VIEW_DEG
+    side = max(width, height)
+    for name, focal in (("fx", fx), ("fy", fy)):
+        view = float(np.degrees(2.0 * np.arctan(side / (2.0 * focal))))
+        if not low <= view <= high:
+            return (
+                f"{name} {focal:g} gives the {width}x{height} image a {view:.3g} degree field of view across its "
+                f"{side} pixels, outside {low:g}-{high:g}: fx and fy are in pixels (on a phone's main camera about "
+                "0.75 times the image's width)"
+            )
+    if not (-width <= cx <= 2 * width and -height <= cy <= 2 * height):
+        return f"the principal point ({cx:g}, {cy:g}) is more than the image's size outside the {width}x{height} image"
+    return None

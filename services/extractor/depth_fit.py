@@ -73,7 +73,7 @@ def fit_depth(
 ) -> DepthFit | None:
     """Where the depth map (H, W) in meters (0 = unknown) puts the hand fitted in the first frame (keypoints
     (21, 3), camera frame, meters, for a hand of `hand_length_m`; its 2D keypoints uv (21, 2), pixels), intrinsics
-    k (3, 3); None when too few of the hand's pixels have a depth."""
+    k (3, 3); None when too few of the hand's pixels have a depth, before or after the pose is refined."""
     radii = skeleton.SKIN_DEPTH_M * (hand_length_m / skeleton.HAND_LENGTH_M)
     u, v = _region(keypoints, radii, k, depth_m.shape)
     measured = depth_m[v, u]
@@ -94,6 +94,8 @@ def fit_depth(
     posed, size = _refine_pose(keypoints, uv, radii, hand_length_m, float(result.x[0]), rays, measured, k)
     residual = measured - surface_depth(rays, posed, radii * size)
     residual = residual[np.isfinite(residual)]
+    if len(residual) < MIN_PIXELS:  # the refined hand slid off the depth map's hand: no depth explains it
+        return None
     inliers = np.abs(residual) <= INLIER_M
     rms = float(np.sqrt(np.mean(residual[inliers] ** 2))) if inliers.any() else float(np.abs(residual).min())
     return DepthFit(posed[0], size, rms, len(residual))

@@ -332,7 +332,7 @@ def _palm_starts(
 def _rigid_start(rest: np.ndarray, uv: np.ndarray, k: np.ndarray) -> np.ndarray:
     """A starting point (UNKNOWNS,): the relaxed hand `rest` (21, 3) posed rigidly on all 21 keypoints by SQPnP
     (the global optimum of its reprojection error)."""
-    _, rvec, tvec = cv2.solvePnP(rest, np.ascontiguousarray(uv), k, None, flags=cv2.SOLVEPNP_SQPNP)
+    rvec, tvec = _pnp(rest, uv, k)
     return np.r_[rvec.ravel(), tvec.ravel(), skeleton.REST]
 
 
@@ -345,8 +345,20 @@ def _blend(fitted: Rotation, shown: Rotation) -> Rotation:
 def _mediapipe_turn(uv: np.ndarray, world: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Rotation (3, 3) of MediaPipe's world landmarks (21, 3) into the camera frame: SQPnP (the global optimum of
     the reprojection error) against the 2D keypoints (21, 2). Their axes are only roughly the camera's."""
-    _, rvec, _ = cv2.solvePnP(world, uv, k, None, flags=cv2.SOLVEPNP_SQPNP)
+    rvec, _ = _pnp(world, uv, k)
     return cv2.Rodrigues(rvec)[0]
+
+
+def _pnp(points: np.ndarray, uv: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose (rotation vector, translation) of `points` (N, 3) that best reprojects them onto uv (N, 2): SQPnP,
+    the global optimum. SQPnP refuses some point sets outright (an assertion on their spread, met by a hand seen
+    through a field of view of 1-2 degrees); Levenberg-Marquardt from OpenCV's own start takes those."""
+    uv = np.ascontiguousarray(uv)
+    try:
+        _, rvec, tvec = cv2.solvePnP(points, uv, k, None, flags=cv2.SOLVEPNP_SQPNP)
+    except cv2.error:
+        _, rvec, tvec = cv2.solvePnP(points, uv, k, None, flags=cv2.SOLVEPNP_ITERATIVE)
+    return rvec, tvec
 
 
 def _kabsch(source: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -143,7 +143,7 @@ class HandKeypointDetector:
         for i, frame in enumerate(frames):
             image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame))
             tick = time.perf_counter()
-            result = landmarker.detect_for_video(image, start + round(i * 1000.0 / fps))
+            result = landmarker.detect_for_video(image, start + _timestamp_ms(i, fps))
             spent += time.perf_counter() - tick
             out.append(
                 [
@@ -159,7 +159,7 @@ class HandKeypointDetector:
             )
             if on_frame is not None:
                 on_frame(i)
-        self._clock_ms = start + round(count * 1000.0 / fps)
+        self._clock_ms = start + _timestamp_ms(count, fps)
         return out, spent
 
     def _prime(self, landmarker: vision.HandLandmarker, first: np.ndarray, fps: float) -> float:
@@ -173,7 +173,7 @@ class HandKeypointDetector:
         tick = time.perf_counter()
         for _ in range(PRIME_FRAMES):
             landmarker.detect_for_video(image, self._clock_ms)
-            self._clock_ms += round(1000.0 / fps)
+            self._clock_ms += _timestamp_ms(1, fps)
         return time.perf_counter() - tick
 
     def _reset(self, landmarker: vision.HandLandmarker, like: Iterable[np.ndarray]) -> None:
@@ -186,6 +186,13 @@ class HandKeypointDetector:
         for landmarker in self._landmarkers.values():
             landmarker.close()
         self._landmarkers.clear()
+
+
+def _timestamp_ms(frame: int, fps: float) -> int:
+    """The time of `frame` at `fps` from the video's first frame, in the whole milliseconds MediaPipe takes, each
+    frame at least 1 ms after the one before: VIDEO mode wants them increasing, and above 1000 frames/s the real
+    times would round to the same millisecond."""
+    return max(round(frame * 1000.0 / fps), frame)
 
 
 def _score(categories: list[Any], hand: HandSide) -> float:

@@ -38,7 +38,7 @@ from services.extractor.retarget_gripper import GraspCandidateSource, grasp_even
 from services.extractor.retarget_hand import InspireRetargeter, RetargetConfig
 from services.extractor.smoothing import SmoothingConfig
 from shared.errors import InvalidInput, StageFailed
-from shared.geometry import INDEX_TIP, THUMB_TIP, default_intrinsics
+from shared.geometry import INDEX_TIP, THUMB_TIP, default_intrinsics, intrinsics_problem
 from shared.schemas.common import HandSide, Intrinsics
 from shared.schemas.trajectory import HandTrajectory
 from shared.video import decode_frames, probe
@@ -168,7 +168,7 @@ class Extractor:
         palm = orientation.rotation_matrices(quaternions)
         human = _mirrored(keypoints, hand)
         dexterous = self.retargeter.retarget(human, orientation.palm_rotations(human))
-        speed = np.linalg.norm(np.gradient(keypoints[:, 0], axis=0), axis=1) * fps
+        speed = _wrist_speed(keypoints, fps)
         seen = _aperture_frames(measured, mirrored)
         ratio = _image_aperture_ratio(track, seen)
         gripper = retarget_gripper(keypoints, palm, speed, ratio, lifted.palm_size_m, hand, fps, grasp_candidates, seen)
@@ -211,6 +211,9 @@ class Extractor:
     ) -> tuple[Intrinsics, IntrinsicsSource]:
         if intrinsics is None:
             return Intrinsics(**default_intrinsics(width, height)), "default"
+        problem = intrinsics_problem(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, width, height)
+        if problem is not None:
+            raise InvalidInput(f"intrinsics: {problem}")
         return intrinsics, source or "request"
 
 
@@ -230,6 +233,13 @@ def _image_aperture_ratio(track: HandTrack, measured: np.ndarray) -> np.ndarray:
     the ratio of two lengths of one hand in one image does not depend on how far away the hand is."""
     ratio = np.linalg.norm(track.uv[:, INDEX_TIP] - track.uv[:, THUMB_TIP], axis=-1) / palm_sizes(track.uv)
     return smoothing.fill_positions(ratio[:, None], measured)[:, 0]
+
+
+def _wrist_speed(keypoints: np.ndarray, fps: float) -> np.ndarray:
+    """(T,) the wrist's speed, meters per second, of keypoints (T, 21, 3) at `fps`; a one-frame video's is 0."""
+    if len(keypoints) < 2:
+        return np.zeros(len(keypoints))
+    return np.linalg.norm(np.gradient(keypoints[:, 0], axis=0), axis=1) * fps
 
 
 def _mirrored(keypoints: np.ndarray, hand: HandSide) -> np.ndarray:

@@ -16,6 +16,8 @@ from services.gateway.body_limit import BodyTooLarge
 from services.gateway.images import MAX_IMAGE_BYTES, check_size
 from services.gateway.videos import MAX_VIDEO_BYTES
 from shared.errors import BadRequest, InvalidInput, PayloadTooLarge, UnsupportedMedia
+from shared.geometry import intrinsics_problem
+from shared.schemas.common import Intrinsics
 from shared.schemas.plan import WEBHOOK_FIELDS, ExtractionForm, PlanForm, PlanOptions, PlanRequest, Webhook
 from shared.settings import Settings
 from shared.webhook_targets import UnsafeWebhookTarget, resolve
@@ -38,6 +40,14 @@ class FieldErrors(InvalidInput):
     def __init__(self, errors: list[dict[str, Any]]) -> None:
         first = errors[0]
         super().__init__(f"{first['field']}: {first['message']}", errors=errors)
+
+
+def check_intrinsics(intrinsics: Intrinsics, width: int, height: int) -> None:
+    """Intrinsics given for a `width` x `height` image (the uploaded image or video) that cannot be its pinhole's
+    (shared.geometry.intrinsics_problem) fail the request with the field named."""
+    problem = intrinsics_problem(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, width, height)
+    if problem is not None:
+        raise FieldErrors([{"field": "intrinsics", "message": problem}])
 
 
 @dataclass(frozen=True)

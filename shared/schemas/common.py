@@ -37,7 +37,9 @@ class Contract(BaseModel):
 
 
 class Intrinsics(Contract):
-    """Pinhole intrinsics in pixels of the image they are given for."""
+    """Pinhole intrinsics in pixels of the image they are given for: a request's must give that image a field of view
+    of 1-170 degrees across its longer side and put the principal point within one image size of it
+    (shared.geometry.intrinsics_problem)."""
 
     fx: Finite = Field(gt=0)
     fy: Finite = Field(gt=0)

@@ -77,6 +77,12 @@ def test_invalid_input_exits_2(stage_files: tuple[Path, Path, str], args: list[s
     assert result.returncode == 2 and "--intrinsics" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_intrinsics_in_millimetres_exit_2(stage_files: tuple[Path, Path, str]) -> None:
+    result = lvp_extract(str(stage_files[0]), "--intrinsics", "4.2,4.2,416,240")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "intrinsics: fx 4.2 gives the 832x480 image a 179 degree field of view" in result.stderr
+
+
 def test_a_file_that_is_no_video_exits_2(tmp_path: Path) -> None:
     text = tmp_path / "notes.mp4"
     text.write_text("not a video")

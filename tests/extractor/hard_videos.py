@@ -1,6 +1,7 @@
-"""Videos that broke or weakened the first extractor (issue 10), made from stub planner stages for the end-to-end
-and command-line tests: a blank background, a hand MediaPipe labels as the other side, a hand that leaves the
-frame and comes back. Every one is also a still camera."""
+"""Videos that broke or weakened the extractor, made from stub planner stages for the end-to-end and command-line
+tests: a blank background, a hand MediaPipe labels as the other side, a hand that leaves the frame and comes back
+(issue 10); a video of one frame and one at 2000 frames/s (both crashed the extraction: one frame has no speed to
+take, and MediaPipe wants a new millisecond for every frame). Every one is also a still camera."""
 
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ AWAY = range(14, 26)
 class HardVideo:
     name: str
     video: bytes
-    """H.264 MP4, 832x480 at FPS."""
+    """H.264 MP4, 832x480, at FPS unless its name gives another rate."""
     away: frozenset[int]
     """Frames without the hand."""
 
@@ -70,5 +71,16 @@ def leaving() -> HardVideo:
     return HardVideo("leaving", encode_mp4(frames, FPS), frozenset(AWAY))
 
 
+def one_frame() -> HardVideo:
+    """The first frame of the stub's reach alone."""
+    return HardVideo("one frame", encode_mp4(_stage(tabletop(), 6)[:1], FPS), frozenset())
+
+
+def fast() -> HardVideo:
+    """The stub's reach played at 2000 frames/s (a high-speed camera's rate, or a file's wrong time base): its 49
+    frames fall within 25 ms."""
+    return HardVideo("2000 frames per second", encode_mp4(_stage(tabletop(), 7), 2000.0), frozenset())
+
+
 def hard_videos() -> list[HardVideo]:
-    return [blank_background(), mirrored(), leaving()]
+    return [blank_background(), mirrored(), leaving(), one_frame(), fast()]

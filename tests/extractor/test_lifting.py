@@ -126,6 +126,20 @@ def test_a_frame_no_hand_explains_is_not_measured() -> None:
     assert lifted.measured.tolist() == [i != 4 for i in range(10)]
 
 
+def test_a_hand_through_a_one_degree_field_of_view_is_lifted() -> None:
+    """A telephoto view: the model hand 37 m away through a lens with a 1 degree field of view, as large in the image
+    as at 0.5 m through the test camera's. SQPnP refuses its keypoints (an assertion on their spread), and the fit
+    starts from another solver's pose instead."""
+    focal = 416.0 / np.tan(np.radians(0.5))
+    narrow = camera_matrix(focal, focal, K[0, 2], K[1, 2])
+    truth = model_hand() + [0.0, 0.0, 0.5 * focal / K[0, 0] - 0.5]
+    uv = np.stack([project(k, focal, focal, K[0, 2], K[1, 2]) for k in truth])
+    track = HandTrack(uv, truth - truth.mean(axis=1, keepdims=True), np.ones(len(truth)), np.ones(len(truth), bool), 0)
+    lifted = lift(track, narrow, "right", FPS)
+    assert lifted.measured.all()
+    np.testing.assert_allclose(lifted.keypoints[:, 0, 2], truth[:, 0, 2], rtol=0.01)
+
+
 def test_fingers_bend_only_toward_the_palm_within_their_limits() -> None:
     truth = model_hand()
     track = track_of(truth)
@@ -194,6 +208,16 @@ def test_depth_needs_enough_of_the_hands_pixels() -> None:
     sparse[::40, ::40] = depth[::40, ::40]
     assert fit_depth(truth[0], track_of(truth).uv[0], skeleton.HAND_LENGTH_M, sparse, K) is None
     assert not lift(track_of(truth), K, "right", FPS, sparse).depth_used
+
+
+def test_a_depth_map_of_noise_is_not_used() -> None:
+    """Depths drawn at random over the frame (0-65 m): the pose refinement slides the hand off every pixel it could
+    fit, so no depth explains the hand, and the video keeps the prior's scale."""
+    truth = model_hand()
+    noise = np.random.default_rng(0).uniform(0.0, 65.535, (480, 832))
+    lifted = lift(track_of(truth), K, "right", FPS, noise)
+    assert not lifted.depth_used and lifted.measured.all()
+    np.testing.assert_allclose(lifted.keypoints, lift(track_of(truth), K, "right", FPS).keypoints)
 
 
 def test_depth_is_not_used_when_the_first_frame_has_no_hand() -> None:

@@ -6,10 +6,12 @@ import json
 import time
 
 import httpx
+import numpy as np
 import pytest
 from redis import Redis
 
 from shared.settings import Settings
+from shared.video import encode_mp4
 from tests.gateway.test_plan_validation import TEXT, assert_nothing_happened, image, post
 from tests.images import scene
 
@@ -18,6 +20,9 @@ OVERFLOWING = json.dumps({"fx": 1e308, "fy": 1e308, "cx": -1e308, "cy": 24})
 DEEP = "[" * 10_000 + "]" * 10_000
 NOT_A_ROTATION = json.dumps({"rotation": [[2, 0, 0], [0, 2, 0], [0, 0, 2]], "translation": [0, 0, 0]})
 REFLECTION = json.dumps({"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]})
+MILLIMETRES = json.dumps({"fx": 4.2, "fy": 4.2, "cx": 320, "cy": 240})
+"""A phone's focal length in millimetres where pixels belong: a 178 degree field of view on the 640x480 scene."""
+FAR_PRINCIPAL_POINT = json.dumps({"fx": 500, "fy": 500, "cx": -5000, "cy": 240})
 
 MULTIPART = {
     "intrinsics that overflow on the planner frame": lambda: (image(TINY), TEXT + [("intrinsics", OVERFLOWING)]),
@@ -28,6 +33,8 @@ MULTIPART = {
     "bell in the instruction": lambda: (image(), [("instruction", "pick up the cup\x07")]),
     "calibration that scales": lambda: (image(), TEXT + [("calibration", NOT_A_ROTATION)]),
     "calibration that reflects": lambda: (image(), TEXT + [("calibration", REFLECTION)]),
+    "intrinsics in millimetres": lambda: (image(), TEXT + [("intrinsics", MILLIMETRES)]),
+    "principal point far outside the image": lambda: (image(), TEXT + [("intrinsics", FAR_PRINCIPAL_POINT)]),
 }
 
 
@@ -82,6 +89,16 @@ def test_extraction_with_a_calibration_that_is_no_rotation_is_422(
     response = api.post("/v1/extractions", files=parts)
     assert response.status_code == 422, response.text
     assert response.json()["errors"][0]["field"] == "calibration.rotation"
+    assert_nothing_happened(redis, settings)
+
+
+def test_extraction_with_intrinsics_in_millimetres_is_422(api: httpx.Client, redis: Redis, settings: Settings) -> None:
+    video = encode_mp4(np.full((3, 480, 640, 3), 128, np.uint8), 16.0)
+    parts = [("video", ("a.mp4", video, "video/mp4")), ("intrinsics", (None, MILLIMETRES))]
+    response = api.post("/v1/extractions", files=parts)
+    assert response.status_code == 422, response.text
+    error = response.json()["errors"][0]
+    assert error["field"] == "intrinsics" and "178 degree field of view" in error["message"]
     assert_nothing_happened(redis, settings)
 
 

@@ -10,7 +10,7 @@ from services.gateway.idempotency import fingerprint
 from services.gateway.images import depth_png
 from services.gateway.openapi_bodies import EXTRACTION_REQUEST_BODY
 from services.gateway.routes.resources import problems, read_routes
-from services.gateway.submissions import check_webhook, read_extraction_submission
+from services.gateway.submissions import check_intrinsics, check_webhook, read_extraction_submission
 from services.gateway.submit import accept
 from services.gateway.videos import check_video
 from shared.geometry import default_intrinsics
@@ -48,6 +48,8 @@ async def create_extraction(
     if submission.depth is not None:
         inputs["depth.png"] = await run_in_threadpool(depth_png, submission.depth, (video.width, video.height))
     options = submission.options
+    if options.intrinsics is not None:
+        check_intrinsics(options.intrinsics, video.width, video.height)
 
     def build() -> PlanSpec:
         return PlanSpec(

@@ -5,7 +5,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from pydantic import ValidationError
 
 from services.gateway.admission import admit
 from services.gateway.deps import CallerDep, PlanDep, RecordsDep, RedisDep, SettingsDep, StoreDep
@@ -13,7 +12,7 @@ from services.gateway.idempotency import fingerprint
 from services.gateway.images import depth_png, to_planner_frame
 from services.gateway.openapi_bodies import PLAN_REQUEST_BODY
 from services.gateway.routes.resources import ERRORS, problems, read_routes
-from services.gateway.submissions import FieldErrors, check_webhook, read_plan_submission
+from services.gateway.submissions import check_intrinsics, check_webhook, read_plan_submission
 from services.gateway.submit import accept
 from shared.geometry import default_intrinsics
 from shared.ids import new_id
@@ -79,21 +78,12 @@ async def create_plan(
 
 
 def _planner_intrinsics(given: Intrinsics | None, transform: ImageTransform) -> Intrinsics:
-    """Intrinsics of the planner frame: the request's mapped onto it, else the default."""
+    """Intrinsics of the planner frame: the request's (checked against the uploaded image) mapped onto it, else the
+    default."""
     if given is None:
         return Intrinsics(**default_intrinsics(transform.width, transform.height))
-    try:
-        return transform.map_intrinsics(given)
-    except ValidationError:
-        raise FieldErrors(
-            [
-                {
-                    "field": "intrinsics",
-                    "message": f"scaled by {transform.scale:.4g} onto the "
-                    f"{transform.width}x{transform.height} planner frame, they are not finite",
-                }
-            ]
-        ) from None
+    check_intrinsics(given, transform.original_width, transform.original_height)
+    return transform.map_intrinsics(given)
 
 
 @router.get("", response_model=PlanPage, responses=ERRORS)
