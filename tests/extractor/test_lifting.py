@@ -28,8 +28,9 @@ def model_hand(frames: int = 10, left: bool = False, length: float = skeleton.HA
     return np.einsum("tij,tkj->tki", rotation.as_matrix(), local) + position[:, None]
 
 
-def track_of(truth: np.ndarray) -> HandTrack:
-    uv = np.stack([project(k, K[0, 0], K[1, 1], K[0, 2], K[1, 2]) for k in truth])
+def track_of(truth: np.ndarray, camera: np.ndarray = K) -> HandTrack:
+    """MediaPipe's track of the `truth` keypoints (T, 21, 3) seen through the `camera` matrix, exact."""
+    uv = np.stack([project(k, camera[0, 0], camera[1, 1], camera[0, 2], camera[1, 2]) for k in truth])
     world = truth - truth.mean(axis=1, keepdims=True)
     return HandTrack(uv, world, np.ones(len(truth)), np.ones(len(truth), bool), 0.0)
 
@@ -133,9 +134,7 @@ def test_a_hand_through_a_one_degree_field_of_view_is_lifted() -> None:
     focal = 416.0 / np.tan(np.radians(0.5))
     narrow = camera_matrix(focal, focal, K[0, 2], K[1, 2])
     truth = model_hand() + [0.0, 0.0, 0.5 * focal / K[0, 0] - 0.5]
-    uv = np.stack([project(k, focal, focal, K[0, 2], K[1, 2]) for k in truth])
-    track = HandTrack(uv, truth - truth.mean(axis=1, keepdims=True), np.ones(len(truth)), np.ones(len(truth), bool), 0)
-    lifted = lift(track, narrow, "right", FPS)
+    lifted = lift(track_of(truth, narrow), narrow, "right", FPS)
     assert lifted.measured.all()
     np.testing.assert_allclose(lifted.keypoints[:, 0, 2], truth[:, 0, 2], rtol=0.01)
 

@@ -38,6 +38,16 @@ MULTIPART = {
 }
 
 
+def test_a_plan_with_intrinsics_in_millimetres_is_refused_before_its_depth_map_is_read(
+    api: httpx.Client, redis: Redis, settings: Settings
+) -> None:
+    files, data = MULTIPART["intrinsics in millimetres"]()
+    response = post(api, files=files + [("depth", ("d.png", b"not a png", "image/png"))], data=data)
+    assert response.status_code == 422, response.text
+    assert response.json()["errors"][0]["field"] == "intrinsics"
+    assert_nothing_happened(redis, settings)
+
+
 @pytest.mark.parametrize("case", list(MULTIPART))
 def test_bad_multipart_plan_is_422(api: httpx.Client, redis: Redis, settings: Settings, case: str) -> None:
     files, data = MULTIPART[case]()
@@ -93,8 +103,13 @@ def test_extraction_with_a_calibration_that_is_no_rotation_is_422(
 
 
 def test_extraction_with_intrinsics_in_millimetres_is_422(api: httpx.Client, redis: Redis, settings: Settings) -> None:
+    """The intrinsics are checked before the depth map is decoded: this one is not a PNG, and is never read."""
     video = encode_mp4(np.full((3, 480, 640, 3), 128, np.uint8), 16.0)
-    parts = [("video", ("a.mp4", video, "video/mp4")), ("intrinsics", (None, MILLIMETRES))]
+    parts = [
+        ("video", ("a.mp4", video, "video/mp4")),
+        ("intrinsics", (None, MILLIMETRES)),
+        ("depth", ("d.png", b"not a png", "image/png")),
+    ]
     response = api.post("/v1/extractions", files=parts)
     assert response.status_code == 422, response.text
     error = response.json()["errors"][0]

@@ -44,12 +44,12 @@ async def create_extraction(
     submission = await read_extraction_submission(request)
     await run_in_threadpool(check_webhook, submission.webhook, settings)
     video = await run_in_threadpool(check_video, submission.video)
-    inputs = {"video.mp4": video.data}
-    if submission.depth is not None:
-        inputs["depth.png"] = await run_in_threadpool(depth_png, submission.depth, (video.width, video.height))
     options = submission.options
     if options.intrinsics is not None:
         check_intrinsics(options.intrinsics, video.width, video.height)
+    inputs = {"video.mp4": video.data}
+    if submission.depth is not None:
+        inputs["depth.png"] = await run_in_threadpool(depth_png, submission.depth, (video.width, video.height))
 
     def build() -> PlanSpec:
         return PlanSpec(

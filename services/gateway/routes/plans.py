@@ -48,12 +48,12 @@ async def create_plan(
     submission = await read_plan_submission(request)
     await run_in_threadpool(check_webhook, submission.webhook, settings)
     frame, transform = await run_in_threadpool(to_planner_frame, submission.image)
+    options = submission.options
+    intrinsics = _planner_intrinsics(options.intrinsics, transform)
     inputs = {"input.png": frame}
     if submission.depth is not None:
         size = (transform.original_width, transform.original_height)
         inputs["depth.png"] = await run_in_threadpool(depth_png, submission.depth, size, transform)
-    options = submission.options
-    intrinsics = _planner_intrinsics(options.intrinsics, transform)
 
     def build() -> PlanSpec:
         seeded = options if options.seed is not None else options.model_copy(update={"seed": secrets.randbelow(2**32)})
