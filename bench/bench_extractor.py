@@ -19,6 +19,7 @@ frame's depth. Prints issue 10's figures next to their bounds:
 """
 
 import os
+import platform
 import sys
 import time
 from collections.abc import Callable
@@ -113,6 +114,22 @@ def speed(extractor: Extractor, stage: StubStage, name: str) -> None:
     row("whole extraction, CPU time", doc.frame_count / best_cpu, "frames/s", ">= 30")
 
 
+def cpu() -> str:
+    """The CPU's name with its family and model numbers: MediaPipe's landmarks, and with them every figure, follow the
+    CPU's instruction set, and a name alone ("AMD EPYC") does not tell one generation from another (family 23 is
+    the first and second Zen generations, models 1 and 49)."""
+    fields: dict[str, str] = {}
+    if Path("/proc/cpuinfo").is_file():
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if not line.strip():
+                break
+            fields.setdefault(key.strip(), value.strip())
+    if "model name" not in fields:
+        return platform.processor() or platform.machine()
+    return f"{fields['model name']}, family {fields.get('cpu family', '?')} model {fields.get('model', '?')}"
+
+
 def videos(make: Callable[[int, bool], list[StubStage]], seeds: int) -> list[StubStage]:
     return [stage for seed in range(seeds) for stage in make(seed, seed % 5 == 1)]
 
@@ -122,6 +139,7 @@ def main(seeds: int, size_seeds: int) -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     extractor = Extractor(get_settings().hand_model)
+    print(f"cpu: {cpu()}")
     print(f"extractor accuracy: {seeds} videos per hand (50th percentile), {size_seeds} per other size")
     report(
         "stub hand (developed on)", measure(extractor, videos(lambda s, r: make_stages(s, r), seeds)), "<= 1.5", True
