@@ -6,7 +6,9 @@ In mediapipe 1.2.3 the label names the subject's hand in an un-mirrored image (a
 was checked on the stub planner's rendered right hand. The label is a guess from appearance, and on hands it was
 not trained on it is often wrong or unsure (scores of 0.5-0.7, whole videos labelled the other side), so it never
 decides alone which detections are kept: the hand is followed by continuity (HandKeypointDetector.track).
-Continuity also finds the frames whose landmarks are the hand's mirror image (mirrored_frames).
+Continuity also finds the frames whose landmarks are the hand's mirror image (mirrored_frames). Frames the palm
+detector misses before a frame where it finds the hand again are read by tracking the hand backward from there
+(HandKeypointDetector._track_back).
 """
 
 import time
@@ -127,40 +129,62 @@ class HandKeypointDetector:
         if scores and sum(score >= 0.5 for score in scores) * 2 < len(scores):
             detections, more = self._run(frames, fps, 2, hand, on_frame)
             spent += more
-        return _track_of(_follow(detections), spent)
+        picked, more = self._track_back(frames, fps, hand, _follow(detections))
+        return _track_of(picked, spent + more)
 
     def _run(
         self, frames: np.ndarray, fps: float, num_hands: int, hand: HandSide, on_frame: Callable[[int], None] | None
     ) -> tuple[list[list[Detection]], float]:
         """Every frame's detections, and the seconds spent inside MediaPipe."""
         landmarker = self._landmarker(num_hands)
-        height, width = frames.shape[1:3]
         count = len(frames)
         self._reset(landmarker, frames[0])
         spent = self._prime(landmarker, frames[0], fps)
         start = self._clock_ms
         out: list[list[Detection]] = []
         for i, frame in enumerate(frames):
-            image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame))
-            tick = time.perf_counter()
-            result = landmarker.detect_for_video(image, start + _timestamp_ms(i, fps))
-            spent += time.perf_counter() - tick
-            out.append(
-                [
-                    Detection(
-                        np.array([(p.x * width, p.y * height) for p in landmarks]),
-                        np.array([(p.x, p.y, p.z) for p in world]),
-                        _score(categories, hand),
-                    )
-                    for landmarks, world, categories in zip(
-                        result.hand_landmarks, result.hand_world_landmarks, result.handedness
-                    )
-                ]
-            )
+            found, seconds = _detect(landmarker, frame, start + _timestamp_ms(i, fps), hand)
+            out.append(found)
+            spent += seconds
             if on_frame is not None:
                 on_frame(i)
         self._clock_ms = start + _timestamp_ms(count, fps)
         return out, spent
+
+    def _track_back(
+        self, frames: np.ndarray, fps: float, hand: HandSide, picked: list[Detection | None]
+    ) -> tuple[list[Detection | None], float]:
+        """The followed hand's detections (`picked`, one per frame) with the frames before each re-detection filled
+        in by tracking the hand backward from it; and the seconds spent inside MediaPipe.
+
+        Once the forward pass has lost the hand, only the palm detector can find it again, and it misses hands
+        that the landmark model, started from a nearby frame's hand, still reads: a hand closed on an object, a
+        hand coming into view. Each frame where the hand is found again after frames without it starts a
+        backward pass (primed on that frame, as a video's first frame is), which runs through the frames before
+        it until the landmarker loses the hand or a detection does not continue it (LINK_HAND_SIZES). The frames
+        it finds are checked by the hand fit like every other. The extractor runs on a finished video, so the
+        order is free; a video the forward pass saw whole costs nothing more."""
+        landmarker = self._landmarker(1)
+        picked, spent = list(picked), 0.0
+        frame = len(picked) - 1
+        while frame > 0:
+            last = picked[frame]
+            if last is None or picked[frame - 1] is not None:
+                frame -= 1
+                continue
+            self._reset(landmarker, frames[frame])
+            spent += self._prime(landmarker, frames[frame], fps)
+            frame -= 1
+            while frame >= 0 and picked[frame] is None:
+                found, seconds = _detect(landmarker, frames[frame], self._clock_ms, hand)
+                self._clock_ms += _timestamp_ms(1, fps)
+                spent += seconds
+                distances = [_distance(last, detection) for detection in found]
+                if not distances or min(distances) > LINK_HAND_SIZES:
+                    break
+                picked[frame] = last = found[int(np.argmin(distances))]
+                frame -= 1
+        return picked, spent
 
     def _prime(self, landmarker: vision.HandLandmarker, first: np.ndarray, fps: float) -> float:
         """Show the landmarker the first frame PRIME_FRAMES times before the video; returns the seconds spent.
@@ -186,6 +210,26 @@ class HandKeypointDetector:
         for landmarker in self._landmarkers.values():
             landmarker.close()
         self._landmarkers.clear()
+
+
+def _detect(
+    landmarker: vision.HandLandmarker, frame: np.ndarray, timestamp_ms: int, hand: HandSide
+) -> tuple[list[Detection], float]:
+    """The hands the landmarker finds in one RGB frame (H, W, 3) at `timestamp_ms`, and the seconds it took."""
+    height, width = frame.shape[:2]
+    image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(frame))
+    tick = time.perf_counter()
+    result = landmarker.detect_for_video(image, timestamp_ms)
+    seconds = time.perf_counter() - tick
+    found = [
+        Detection(
+            np.array([(p.x * width, p.y * height) for p in landmarks]),
+            np.array([(p.x, p.y, p.z) for p in world]),
+            _score(categories, hand),
+        )
+        for landmarks, world, categories in zip(result.hand_landmarks, result.hand_world_landmarks, result.handedness)
+    ]
+    return found, seconds
 
 
 def _timestamp_ms(frame: int, fps: float) -> int:

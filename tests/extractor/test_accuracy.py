@@ -62,7 +62,7 @@ def test_the_subset_covers_both_hands_and_several_motions(tracked_stages: list[T
     assert len({t.stage.truth.motion for t in tracked_stages if t.hand == "stub"}) >= 4
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "detected 88.3-88.8%, measured 83.7-85.2%"}))
+@pytest.mark.parametrize("hand", HANDS)
 def test_hand_detected_in_95_and_measured_in_90_percent_of_the_frames_in_view(
     results: dict[str, Figures], hand: str
 ) -> None:
@@ -118,7 +118,7 @@ def test_first_frame_depth_position_within_1_5_cm(results: dict[str, Figures], h
     assert results[hand].depth_position_m is not None and results[hand].depth_position_m <= 0.015
 
 
-@pytest.mark.parametrize("hand", cases(HANDS, {"p50": "3 of 4 events within 1 frame, 1 missed"}))
+@pytest.mark.parametrize("hand", HANDS)
 def test_grasp_events_within_2_frames_of_the_truth(results: dict[str, Figures], hand: str) -> None:
     offsets = results[hand].event_offsets
     assert len(offsets) >= 4

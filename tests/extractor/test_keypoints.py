@@ -1,4 +1,5 @@
-"""MediaPipe's mirrored reads: found by continuity, whatever the label's level, and kept out of the aperture."""
+"""MediaPipe's mirrored reads: found by continuity, whatever the label's level, and kept out of the aperture. Frames
+the palm detector misses: found by tracking the hand backward from where it was found."""
 
 import numpy as np
 
@@ -6,7 +7,8 @@ from services.extractor.evaluation import trajectory_errors
 from services.extractor.keypoints import MIRROR_SWAP, HandTrack, mirrored_frames
 from services.extractor.pipeline import Extractor, _aperture_frames, _image_aperture_ratio
 from services.extractor.retarget_gripper import grasp_events
-from shared.geometry import INDEX_TIP, THUMB_TIP
+from shared.geometry import INDEX_TIP, THUMB_TIP, project
+from shared.video import decode_frames
 from tests.extractor.stub_stages import make_stages
 from tests.extractor.test_lifting import FPS, model_hand, track_of
 
@@ -99,3 +101,20 @@ def test_the_stub_pinch_mediapipe_reads_mirrored_closes_on_time(extractor: Extra
     stage = make_stages(15, with_release=False)[0]
     errors = trajectory_errors(extractor.extract(stage.video, stage.truth.intrinsics), stage.truth)
     assert errors.extra_events == 0 and all(o is not None and abs(o) <= 2 for o in errors.event_frames), errors
+
+
+def test_frames_the_palm_detector_misses_are_found_by_tracking_back(extractor: Extractor) -> None:
+    """Sensor noise fading out over a video's first 12 frames (an exposure settling): the palm detector finds the
+    hand only from frame 8 on, and the landmarker, tracking it backward from there, reads it in every frame before,
+    within a few pixels of the truth (3-6 px median)."""
+    stage = make_stages(0, with_release=False)[0]
+    frames = decode_frames(stage.video).astype(float)
+    noise = np.random.default_rng(0).normal(0.0, 1.0, frames[0].shape)
+    for t in range(12):
+        frames[t] += 80.0 * (1.0 - t / 12) * np.roll(noise, 97 * t)
+    track = extractor.detector.track(frames.clip(0, 255).astype(np.uint8), stage.truth.fps, "right")
+    k = stage.truth.intrinsics
+    for frame in stage.truth.frames[:12]:
+        truth = project(np.array(frame.keypoints_cam), k.fx, k.fy, k.cx, k.cy)
+        assert track.detected[frame.index], frame.index
+        assert np.median(np.linalg.norm(track.uv[frame.index] - truth, axis=1)) < 8.0, frame.index
