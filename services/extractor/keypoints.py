@@ -163,22 +163,26 @@ class HandKeypointDetector:
         backward pass (primed on that frame, as a video's first frame is), which runs through the frames before
         it until the landmarker loses the hand or a detection does not continue it (LINK_HAND_SIZES). The frames
         it finds are checked by the hand fit like every other. The extractor runs on a finished video, so the
-        order is free; a video the forward pass saw whole costs nothing more."""
+        order is free. A video the forward pass saw whole costs nothing more, and the backward passes together
+        call the landmarker at most once per frame of the video (a hand found and lost every other frame would
+        otherwise cost a priming per frame), the earliest re-detections first: the first frame is the origin of
+        every displacement."""
         landmarker = self._landmarker(1)
         picked, spent = list(picked), 0.0
-        frame = len(picked) - 1
-        while frame > 0:
-            last = picked[frame]
-            if last is None or picked[frame - 1] is not None:
-                frame -= 1
-                continue
-            self._reset(landmarker, frames[frame])
-            spent += self._prime(landmarker, frames[frame], fps)
-            frame -= 1
-            while frame >= 0 and picked[frame] is None:
+        calls_left = len(frames)
+        found_again = [(i, d) for i, d in enumerate(picked) if d is not None and i > 0 and picked[i - 1] is None]
+        for start, last in found_again:
+            if calls_left < PRIME_FRAMES + 2:
+                break
+            self._reset(landmarker, frames[start])
+            spent += self._prime(landmarker, frames[start], fps)
+            calls_left -= PRIME_FRAMES + 1
+            frame = start - 1
+            while frame >= 0 and picked[frame] is None and calls_left > 0:
                 found, seconds = _detect(landmarker, frames[frame], self._clock_ms, hand)
                 self._clock_ms += _timestamp_ms(1, fps)
                 spent += seconds
+                calls_left -= 1
                 distances = [_distance(last, detection) for detection in found]
                 if not distances or min(distances) > LINK_HAND_SIZES:
                     break

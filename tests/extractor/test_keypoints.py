@@ -4,7 +4,7 @@ the palm detector misses: found by tracking the hand backward from where it was 
 import numpy as np
 
 from services.extractor.evaluation import trajectory_errors
-from services.extractor.keypoints import MIRROR_SWAP, HandTrack, mirrored_frames
+from services.extractor.keypoints import MIRROR_SWAP, PRIME_FRAMES, HandTrack, mirrored_frames
 from services.extractor.pipeline import Extractor, _aperture_frames, _image_aperture_ratio
 from services.extractor.retarget_gripper import grasp_events
 from shared.geometry import INDEX_TIP, THUMB_TIP, project
@@ -118,3 +118,29 @@ def test_frames_the_palm_detector_misses_are_found_by_tracking_back(extractor: E
         truth = project(np.array(frame.keypoints_cam), k.fx, k.fy, k.cx, k.cy)
         assert track.detected[frame.index], frame.index
         assert np.median(np.linalg.norm(track.uv[frame.index] - truth, axis=1)) < 8.0, frame.index
+
+
+def test_tracking_back_calls_the_landmarker_at_most_once_more_per_frame(extractor: Extractor) -> None:
+    """A hand found and lost every other frame (every odd frame blank) starts a backward pass at every frame: each
+    would cost a priming, and together they stop at one more landmarker call per frame of the video."""
+    stage = make_stages(0, with_release=False)[0]
+    frames = decode_frames(stage.video)
+    frames[1::2] = 128
+    detector = extractor.detector
+    landmarker = detector._landmarker(1)
+    calls = 0
+    detect = landmarker.detect_for_video
+
+    def counted(*args: object) -> object:
+        nonlocal calls
+        calls += 1
+        return detect(*args)
+
+    landmarker.detect_for_video = counted  # type: ignore[method-assign]
+    try:
+        track = detector.track(frames, stage.truth.fps, "right")
+    finally:
+        del landmarker.detect_for_video
+    forward = 1 + PRIME_FRAMES + len(frames)
+    assert forward < calls <= forward + len(frames)
+    assert not track.detected[1::2].any() and track.detected[::2].mean() > 0.9
