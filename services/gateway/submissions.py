@@ -42,12 +42,12 @@ class FieldErrors(InvalidInput):
         super().__init__(f"{first['field']}: {first['message']}", errors=errors)
 
 
-def check_intrinsics(intrinsics: Intrinsics, width: int, height: int) -> None:
-    """Intrinsics given for a `width` x `height` image (the uploaded image or video) that cannot be its pinhole's
-    (shared.geometry.intrinsics_problem) fail the request with the field named."""
+def check_intrinsics(intrinsics: Intrinsics, width: int, height: int, where: str = "") -> None:
+    """Intrinsics for a `width` x `height` image (the uploaded image or video, or `where` they were mapped to) that
+    cannot be its pinhole's (shared.geometry.intrinsics_problem) fail the request with the field named."""
     problem = intrinsics_problem(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, width, height)
     if problem is not None:
-        raise FieldErrors([{"field": "intrinsics", "message": problem}])
+        raise FieldErrors([{"field": "intrinsics", "message": where + problem}])
 
 
 @dataclass(frozen=True)

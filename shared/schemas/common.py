@@ -39,7 +39,7 @@ class Contract(BaseModel):
 class Intrinsics(Contract):
     """Pinhole intrinsics in pixels of the image they are given for: a request's must give that image a field of view
     of 1-170 degrees across its longer side and put the principal point within one image size of it
-    (shared.geometry.intrinsics_problem)."""
+    (shared.geometry.intrinsics_problem), and a plan's must do so for the planner frame too, once mapped onto it."""
 
     fx: Finite = Field(gt=0)
     fy: Finite = Field(gt=0)

@@ -23,6 +23,10 @@ REFLECTION = json.dumps({"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]})
 MILLIMETRES = json.dumps({"fx": 4.2, "fy": 4.2, "cx": 320, "cy": 240})
 """A phone's focal length in millimetres where pixels belong: a 178 degree field of view on the 640x480 scene."""
 FAR_PRINCIPAL_POINT = json.dumps({"fx": 500, "fy": 500, "cx": -5000, "cy": 240})
+PORTRAIT = scene(480, 640)
+ABOVE_THE_CROP = json.dumps({"fx": 500, "fy": 500, "cx": 240, "cy": -600})
+"""Within one image size of the 480x640 portrait image, but the planner frame is its middle 832x480 band: there the
+principal point lies 1355 px above a frame 480 px high, which the extractor refuses after the plan has run."""
 
 MULTIPART = {
     "intrinsics that overflow on the planner frame": lambda: (image(TINY), TEXT + [("intrinsics", OVERFLOWING)]),
@@ -35,6 +39,10 @@ MULTIPART = {
     "calibration that reflects": lambda: (image(), TEXT + [("calibration", REFLECTION)]),
     "intrinsics in millimetres": lambda: (image(), TEXT + [("intrinsics", MILLIMETRES)]),
     "principal point far outside the image": lambda: (image(), TEXT + [("intrinsics", FAR_PRINCIPAL_POINT)]),
+    "principal point far outside the planner frame's crop": lambda: (
+        image(PORTRAIT),
+        TEXT + [("intrinsics", ABOVE_THE_CROP)],
+    ),
 }
 
 
@@ -46,6 +54,13 @@ def test_a_plan_with_intrinsics_in_millimetres_is_refused_before_its_depth_map_i
     assert response.status_code == 422, response.text
     assert response.json()["errors"][0]["field"] == "intrinsics"
     assert_nothing_happened(redis, settings)
+
+
+def test_intrinsics_the_planner_frames_crop_breaks_are_named_for_it(api: httpx.Client) -> None:
+    files, data = MULTIPART["principal point far outside the planner frame's crop"]()
+    error = post(api, files=files, data=data).json()["errors"][0]
+    assert error["field"] == "intrinsics"
+    assert error["message"].startswith("cropped and scaled onto the 832x480 planner frame, the principal point")
 
 
 @pytest.mark.parametrize("case", list(MULTIPART))

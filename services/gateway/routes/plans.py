@@ -78,12 +78,16 @@ async def create_plan(
 
 
 def _planner_intrinsics(given: Intrinsics | None, transform: ImageTransform) -> Intrinsics:
-    """Intrinsics of the planner frame: the request's (checked against the uploaded image) mapped onto it, else the
-    default."""
+    """Intrinsics of the planner frame: the request's mapped onto it, else the default. The request's are checked
+    against the uploaded image, then once mapped against the planner frame, which is what the extractor checks
+    them against: the crop can narrow the field of view below its bound or leave the principal point far off."""
     if given is None:
         return Intrinsics(**default_intrinsics(transform.width, transform.height))
     check_intrinsics(given, transform.original_width, transform.original_height)
-    return transform.map_intrinsics(given)
+    mapped = transform.map_intrinsics(given)
+    where = f"cropped and scaled onto the {transform.width}x{transform.height} planner frame, "
+    check_intrinsics(mapped, transform.width, transform.height, where)
+    return mapped
 
 
 @router.get("", response_model=PlanPage, responses=ERRORS)
