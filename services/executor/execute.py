@@ -19,7 +19,6 @@ from services.executor.errors import ExecutionFailed, NotWithinLimits, WrongDime
 from services.executor.ik import DampedLeastSquaresIK
 from services.executor.model import RobotModel, load_robot
 from services.executor.path_ik import PATH_OPTIONS, PathSolution, solve_best_path
-from services.executor.profile import ParallelGripper
 from services.executor.robots import PROFILES
 from services.executor.timing import TimedTrajectory, retime
 from shared.errors import InvalidInput
@@ -55,7 +54,7 @@ def execute(request: ExecutionRequest) -> RobotCommands:
     initial_q = _check_initial_q(robot, request.initial_q)
     candidates = _align(robot, request)  # 1. alignment: the request's calibration or the default placements
     checker = _collision_checker(request)
-    aligned, path = _solve_ik(robot, candidates, initial_q, checker)  # 2. IK, on the placement that reaches the most
+    aligned, path = _solve_ik(robot, candidates, initial_q, checker)  # 2. IK, on the best placement
     timed = _retime(robot, aligned, path, initial_q)  # 3. timing
     end_effector = end_effector_commands(robot.profile, request.trajectory, timed.video_time)  # 4. end effector
     collisions = _check_collisions(request, checker, timed, end_effector)  # 5. self and table collisions
@@ -96,16 +95,16 @@ def _align(robot: RobotModel, request: ExecutionRequest) -> Iterator[AlignedPath
 def _solve_ik(
     robot: RobotModel, candidates: Iterator[AlignedPath], initial_q: np.ndarray | None, checker: CollisionChecker
 ) -> tuple[AlignedPath, PathSolution]:
-    # The search prefers a placement whose arm path keeps clear with the end effector open (the commands are checked
-    # again after timing, with the end effector's own commands): collision checks cost ~1 ms a configuration.
+    # The search prefers IK branches and placements whose arm keeps clear with the end effector open (the commands
+    # are checked again after timing, with the end effector's own commands): collision checks cost ~1 ms a
+    # configuration.
     body = checker.body
-    ee = body.profile.end_effector
-    open_ee = np.array([ee.max_width]) if isinstance(ee, ParallelGripper) else np.ones(len(ee.motor_names))
+    open_ee = body.open_command()
 
-    def clear(path: PathSolution) -> bool:
-        return all(not checker.check(body.configuration(q, open_ee)).collisions for q in path.path)
+    def free(q: np.ndarray) -> bool:
+        return not checker.check(body.configuration(q, open_ee)).collisions
 
-    return solve_best_path(DampedLeastSquaresIK(robot, PATH_OPTIONS), candidates, SEED, initial_q, clear)
+    return solve_best_path(DampedLeastSquaresIK(robot, PATH_OPTIONS), candidates, SEED, initial_q, free)
 
 
 def _retime(

@@ -9,7 +9,7 @@ other joints take over instead of the step being wasted against the limit.
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -150,14 +150,18 @@ class DampedLeastSquaresIK:
         posture: np.ndarray | None = None,
         candidates: int = 1,
         good_margin: float = 0.0,
+        accept: Callable[[np.ndarray], bool] | None = None,
     ) -> IKSolution:
         """Try `seeds` in order, then up to `restarts` uniform random seeds within the limits, until a solution
         reaches the target at least `good_margin` from every limit (see `limit_margin`) or `candidates` reach
         it; return the reached one farthest from the limits (a solution on a limit leaves the next waypoints
-        little room), else the lowest-error one. Iterations and time add up over the tries."""
+        little room), else the lowest-error one. A reached solution that `accept` rejects (one in collision, say)
+        does not end the search and is returned only when no accepted one reaches the target. Iterations and time
+        add up over the tries."""
         start = time.perf_counter()
         best: IKSolution | None = None
         reached: list[IKSolution] = []
+        rejected: list[IKSolution] = []
         iterations = 0
 
         def tries() -> Iterable[np.ndarray]:
@@ -168,7 +172,9 @@ class DampedLeastSquaresIK:
         for seed in tries():
             sol = self.solve(target, seed, posture)
             iterations += sol.iterations
-            if sol.reached:
+            if sol.reached and accept is not None and not accept(sol.q):
+                rejected.append(sol)
+            elif sol.reached:
                 reached.append(sol)
                 if len(reached) >= candidates or self.limit_margin(sol.q) >= good_margin:
                     break
@@ -176,8 +182,8 @@ class DampedLeastSquaresIK:
                 best.position_error, best.rotation_error
             ):
                 best = sol
-        if reached:
-            best = max(reached, key=lambda sol: self.limit_margin(sol.q))
+        if reached or rejected:
+            best = max(reached or rejected, key=lambda sol: self.limit_margin(sol.q))
         if best is None:
             raise ValueError("solve_with_restarts needs at least one seed or restart")
         elapsed = (time.perf_counter() - start) * 1e3

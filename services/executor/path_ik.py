@@ -1,13 +1,14 @@
 """Step 2: IK along the path. The first waypoint is solved from several seeds (the current configuration when
 known, the comfortable posture, mid-range, then random restarts), keeping the solution farthest from the limits
-among the first few that reach it; each later waypoint is warm-started from the
-previous solution, which keeps the joint path continuous and takes a few iterations, and the motion between two
-waypoints is made to follow the target path (`transition`). A waypoint that stays out of reach keeps the
-lowest-error configuration found (the best reachable pose) and is flagged, as is one the arm reaches only by leaving
-the path (a change of IK branch).
+among the first few that reach it clear of collisions (it fixes the IK branch of the whole path); each later
+waypoint is warm-started from the previous solution, which keeps the joint path continuous and takes a few
+iterations, and the motion between two waypoints is made to follow the target path (`transition`). A waypoint that
+stays out of reach keeps the lowest-error configuration found (the best reachable pose) and is flagged, as is one
+the arm reaches only by leaving the path (a change of IK branch).
 
 Given several candidate target paths (the default calibration's placements), `solve_best_path` keeps the first
-that reaches every waypoint, else the one that reaches the most."""
+that reaches every waypoint clear of collisions, else the clear one that reaches the most, else the one that
+reaches the most."""
 
 import time
 from collections.abc import Callable, Iterable
@@ -57,17 +58,26 @@ def solve_path(
     rng: np.random.Generator,
     initial_q: np.ndarray | None = None,
     max_unreached: int | None = None,
+    free: Callable[[np.ndarray], bool] | None = None,
 ) -> PathSolution | None:
     """Joint configurations (rad) that put the end effector on each target pose (R), and between waypoints on the
     target path (`transition.follow`); None as soon as more than `max_unreached` waypoints are out of reach (a
     candidate path that cannot win is not finished). A waypoint's residuals are the largest over the motion from
-    the previous waypoint into it: it is reached when the arm gets there along the path."""
+    the previous waypoint into it: it is reached when the arm gets there along the path. A waypoint solved from
+    fresh seeds (the first, and a recovery) keeps a configuration that `free` rejects (one in collision) only if
+    no other reaches it: the first waypoint fixes the branch the whole path follows."""
     robot = solver.robot
     o = solver.options
     posture = robot.comfortable_q
     first_seeds = ([initial_q] if initial_q is not None else []) + [posture, robot.mid_range]
     first = solver.solve_with_restarts(
-        targets[0], first_seeds, rng, FIRST_RESTARTS, candidates=FIRST_CANDIDATES, good_margin=FIRST_GOOD_MARGIN
+        targets[0],
+        first_seeds,
+        rng,
+        FIRST_RESTARTS,
+        candidates=FIRST_CANDIDATES,
+        good_margin=FIRST_GOOD_MARGIN,
+        accept=free,
     )
     solutions = [first]
     knots, path = [0.0], [first.q]
@@ -83,7 +93,7 @@ def solve_path(
         if not sol.reached:
             # The warm start can be trapped by a limit: a fresh seed may reach the pose. Keep the warm result
             # unless another seed actually reaches it, so an unreachable stretch stays continuous.
-            retry = solver.solve_with_restarts(target, [posture], rng, RECOVERY_RESTARTS)
+            retry = solver.solve_with_restarts(target, [posture], rng, RECOVERY_RESTARTS, accept=free)
             iterations = sol.iterations + retry.iterations
             sol = (retry if retry.reached else sol)._replace(iterations=iterations)
         previous = solutions[-1]
@@ -116,28 +126,29 @@ def solve_best_path(
     candidates: Iterable[AlignedPath],
     seed: int,
     initial_q: np.ndarray | None = None,
-    clear: Callable[[PathSolution], bool] = lambda path: True,
+    free: Callable[[np.ndarray], bool] | None = None,
 ) -> tuple[AlignedPath, PathSolution]:
-    """The first candidate path that reaches every waypoint and is `clear` (e.g. of collisions), else the first
-    that reaches the most (a clear one before one that is not, among those that reach as many), with its solution.
+    """The first candidate path that reaches every waypoint and is clear (`free` at every configuration, i.e.
+    clear of collisions; every path without it), else the clear one that reaches the most, else the one that
+    reaches the most: commands that collide fail however much of the path they reach, those that reach most of it
+    may succeed.
     Candidates are taken one at a time (a lazy iterable aligns only those tried). Each is solved with a fresh
     generator seeded with `seed`, so the kept solution is the one its targets get when solved alone (a request
     carrying that calibration gets the same commands)."""
     best: tuple[AlignedPath, PathSolution] | None = None
-    best_clear = False
+    best_rank = (False, -1)  # (clear, waypoints reached) of the best so far
     for candidate in candidates:
-        # A later candidate must reach more waypoints than the best so far to replace it, or as many and be clear
-        # where the best is not.
-        unreached = None if best is None else sum(not s.reached for s in best[1].solutions)
-        bound = None if unreached is None else unreached - (1 if best_clear else 0)
-        path = solve_path(solver, candidate.targets, np.random.default_rng(seed), initial_q, max_unreached=bound)
+        # Behind a clear best, a candidate that cannot reach more waypoints is not finished.
+        bound = len(best[1].solutions) - best_rank[1] - 1 if best is not None and best_rank[0] else None
+        rng = np.random.default_rng(seed)
+        path = solve_path(solver, candidate.targets, rng, initial_q, max_unreached=bound, free=free)
         if path is None:
             continue
-        is_clear = clear(path)
-        fewer = unreached is None or sum(not s.reached for s in path.solutions) < unreached
-        if fewer or (is_clear and not best_clear):
-            best, best_clear = (candidate, path), is_clear
-            if path.reached_fraction == 1.0 and is_clear:
+        clear = free is None or all(free(q) for q in path.path)
+        rank = (clear, sum(s.reached for s in path.solutions))
+        if rank > best_rank:
+            best, best_rank = (candidate, path), rank
+            if rank == (True, len(path.solutions)):
                 break
     if best is None:
         raise ValueError("solve_best_path needs at least one candidate")

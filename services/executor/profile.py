@@ -74,7 +74,8 @@ class AnchoredCalibration:
     robust to frames the extractor got wrong) at `centre` plus each of `shifts`. The camera's true pose is unknown
     without a calibration; anchoring keeps the motion's shape and centres it where the arm has room on every side
     (anchoring the first wrist instead would leave the whole reach on one side of it). The executor keeps the
-    first placement, in this order (yaw-major), that reaches every waypoint, else the one that reaches the most."""
+    first placement, in this order (yaw-major), that reaches every waypoint clear of collisions, else the clear one
+    that reaches the most, else the one that reaches the most."""
 
     centre: tuple[float, float, float]  # m, R: where the path's median wrist position goes
     rotation: tuple[tuple[float, float, float], ...] = CAMERA_ROTATION  # M at yaw 0: p_R = M p_C0 + t

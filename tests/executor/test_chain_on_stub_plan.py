@@ -27,9 +27,11 @@ from shared.video import encode_mp4
 from tests.executor.command_checks import check_follows_aligned_path, check_limits
 from tests.extractor.stub_stages import make_stages
 
-STAGES = ((0, 1), (1, 1), (1, 2), (2, 1), (3, 1))
-"""(seed, stage) pairs: four reach-grasp-lift stages and one place-release-retreat stage (seed 1's second), about
-1.5 s of rendering and extraction each."""
+STAGES = ((0, 1), (1, 1), (1, 2), (2, 1), (3, 1), (6, 1))
+"""(seed, stage) pairs: five reach-grasp-lift stages and one place-release-retreat stage (seed 1's second), about
+1.5 s of rendering and extraction each. Seed 6's lift, on the Panda, reaches every waypoint on a path that folds
+link 5 into link 1 at the profile's first placement; another placement reaches 96% of them clear of collisions,
+which the executor must keep."""
 
 RELEASE_SEEDS = frozenset(seed for seed, stage in STAGES if stage == 2)
 
@@ -53,12 +55,14 @@ def trajectories() -> Iterator[Trajectories]:
 NOT_EXECUTED = {
     (3, 1, "g1_inspire"): "89.8% of its waypoints within the G1's reach, 90% needed (on some CPUs)",
     (3, 1, "franka_panda"): "21 of 358 command points self-collide (panda_link1/panda_link5, -20.3 mm; on some CPUs)",
+    (6, 1, "g1_inspire"): "73.5% of its waypoints within the G1's reach, 90% needed (on a Zen 3)",
 }
 """Cases the default calibration may not execute, by the CPU MediaPipe runs on (its XNNPACK kernels differ by
 instruction set, and so do its landmarks a little): on the machine of the second session of 2026-12-18 the G1 fell
-short of reach and the Panda's lift folded link 5 into link 1 (the IK does not avoid self-collisions); on the
-first-generation Zen CPU of the third, both executed. Not strict for that reason; any failure other than
-ExecutionFailed (a limit, the path, a collision with the table) still fails them."""
+short of reach and the Panda's lift folded link 5 into link 1; on the Zen CPU of the third, both executed. The
+Panda's case was seen before the path search kept a clear placement over one that reaches more waypoints and
+collides, and not since. Not strict for that reason; any failure other than ExecutionFailed (a limit, the path, a
+collision with the table) still fails them."""
 
 
 def _cases() -> list[object]:

@@ -1,14 +1,18 @@
 """Step 2: the damped least-squares solver and the warm-started path IK, on the real models."""
 
+from collections.abc import Callable
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from services.executor.alignment import AlignedPath
 from services.executor.ik import DampedLeastSquaresIK, IKOptions
 from services.executor.model import load_robot
-from services.executor.path_ik import PATH_OPTIONS, solve_path
+from services.executor.path_ik import PATH_OPTIONS, solve_best_path, solve_path
 from services.executor.robots import PROFILES
-from tests.executor.fk_trajectories import joint_path
+from shared.schemas.common import Calibration
+from tests.executor.fk_trajectories import collides, joint_path
 
 ROBOTS = sorted(PROFILES)
 
@@ -91,3 +95,68 @@ def test_path_flags_unreachable_waypoints_and_keeps_going() -> None:
     assert [s.reached for s in path.solutions] == [True] * 4 + [False] * 3 + [True] * 5
     assert path.reached_fraction == pytest.approx(9 / 12)
     assert np.all(path.q >= robot.lower) and np.all(path.q <= robot.upper)
+
+
+# Collision-free configurations whose end-effector pose the plain first-waypoint search solves on a colliding
+# branch (found among 300 random poses of each arm: 3 of the Panda's, 9 of the G1's); the arm starting there
+# collided through a plan's first command points.
+COLLIDING_FIRST_BRANCH = {
+    "franka_panda": [
+        [2.8031, -1.7531, -0.7774, -2.8964, 0.8113, 0.1579, -2.5009],
+        [-0.8044, 0.1894, 2.4683, -3.0656, -1.9569, 2.6977, -0.6115],
+        [-2.7822, -0.7448, 1.6267, -3.0112, -1.9412, 1.1549, 0.1855],
+    ],
+    "g1_inspire": [
+        [1.2293, 0.7476, -2.5255, -0.538, -1.5706, -0.4751, -0.4641],
+        [2.4769, 0.5517, 0.2854, 0.097, 0.1183, -1.6016, -1.1924],
+        [0.0511, 0.0445, -1.8792, 1.7436, 0.693, -1.2814, -1.2214],
+        [0.2184, -0.5614, 0.4079, -0.3045, 1.0196, -1.2544, -1.5895],
+    ],
+}
+
+
+def _free(robot_name: str) -> Callable[[np.ndarray], bool]:
+    """Whether a configuration of the arm, end effector open, is clear of collisions (itself and the table)."""
+    robot = load_robot(robot_name)
+    return lambda q: not collides(robot, q[None])
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_first_waypoint_is_solved_on_a_collision_free_branch(robot_name: str) -> None:
+    robot, free = load_robot(robot_name), _free(robot_name)
+    solver = DampedLeastSquaresIK(robot, PATH_OPTIONS)
+    plain_collides = 0
+    for q0 in COLLIDING_FIRST_BRANCH[robot_name]:
+        assert free(np.array(q0))
+        targets = [robot.ee_pose(np.array(q0))]
+        plain = solve_path(solver, targets, np.random.default_rng(0))
+        path = solve_path(solver, targets, np.random.default_rng(0), free=free)
+        assert plain is not None and path is not None
+        plain_collides += plain.solutions[0].reached and not free(plain.q[0])
+        assert path.solutions[0].reached and free(path.q[0])
+    assert plain_collides >= 1  # the poses are ones a search that ignores collisions gets wrong
+
+
+def _candidate(targets: list[pin.SE3]) -> AlignedPath:
+    n = len(targets)
+    identity = Calibration(rotation=np.eye(3).tolist(), translation=[0.0, 0.0, 0.0])
+    positions = np.array([t.translation for t in targets])
+    rotations = np.array([t.rotation for t in targets])
+    return AlignedPath(np.arange(n), np.arange(n) / 16, positions, rotations, targets, identity)
+
+
+def test_a_clear_path_is_kept_over_one_that_reaches_more_and_collides() -> None:
+    robot, free = load_robot("franka_panda"), _free("franka_panda")
+    # The hand inside the base (link 0 and link 1, whichever way joint 1 turns): every solution collides.
+    inside = robot.ee_pose(np.array([-2.84, 1.001, -0.672, -2.752, 0.271, 1.377, 0.613]))
+    colliding = _candidate([inside] * 12)
+    targets = [robot.ee_pose(q) for q in joint_path(robot, np.random.default_rng(2), 12)]
+    targets[5] = pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5]))  # out of reach: 11 of 12 reached
+    clear = _candidate(targets)
+    solver = DampedLeastSquaresIK(robot, PATH_OPTIONS)
+    for candidates in ([colliding, clear], [clear, colliding]):
+        kept, path = solve_best_path(solver, candidates, 0, free=free)
+        assert kept is clear and path.reached_fraction == pytest.approx(11 / 12)
+        assert all(free(q) for q in path.path)
+    kept, path = solve_best_path(solver, [clear, colliding], 0)  # without `free` every path counts as clear
+    assert kept is colliding and path.reached_fraction == 1.0
