@@ -24,6 +24,8 @@ def test_plan_wait_downloads_every_artifact(stack: Stack, tmp_path: Path) -> Non
         "franka_panda",
         "--history-frames",
         "5",
+        "--seed",  # the stub's hand path follows the seed, and a few leave the Panda short of reach or colliding
+        "5",
         "--wait",
         "--out",
         str(tmp_path / "out"),

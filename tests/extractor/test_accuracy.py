@@ -24,8 +24,8 @@ SIZES = ["p5", "p95"]
 
 def cases(names: list[str], not_yet: dict[str, str], either_side: dict[str, str] | None = None) -> list:
     """Parameters `names`: those in `not_yet` strict expected failures, those in `either_side` non-strict ones, each
-    with the figures the subset reached (on the Zen 3, the Xeon and the first-generation Zen of
-    docs/extractor-accuracy.md) as its reason."""
+    with the figures the subset reached (on the Zen 3, the Xeon and the slower family-23 Zen of
+    docs/extractor-accuracy.md, whose generation was not recorded) as its reason."""
     either_side = either_side or {}
     out = []
     for n in names:
@@ -80,7 +80,7 @@ def test_true_intrinsics_wrist_rotation_within_15_degrees(results: dict[str, Fig
         HANDS,
         {"p50": "5.4-6.4 cm"},
         {
-            "stub": "2.5-2.6 cm on a Zen 3, 2.75 cm on a first-generation Zen; 2.4-2.5 cm on a Xeon before the "
+            "stub": "2.5-2.6 cm on a Zen 3, 2.75 cm on a slower family-23 Zen; 2.4-2.5 cm on a Xeon before the "
             "encoder's threads were fixed"
         },
     ),
@@ -102,7 +102,7 @@ def test_true_intrinsics_displacement_within_1_5_cm(results: dict[str, Figures],
         SIZES,
         {"p5": "4.1-4.8 cm"},
         {
-            "p95": "3.1-3.9 cm on the subset's two videos on a Zen 3, 2.8 cm on a first-generation Zen, 1.8-2.4 cm "
+            "p95": "3.1-3.9 cm on the subset's two videos on a Zen 3, 2.8 cm on a slower family-23 Zen, 1.8-2.4 cm "
             "on a Xeon (benchmark's six: 2.8-3.8)"
         },
     ),

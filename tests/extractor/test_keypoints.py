@@ -96,7 +96,7 @@ def test_a_hold_read_mirrored_stays_closed() -> None:
 
 
 def test_the_stub_pinch_mediapipe_reads_mirrored_closes_on_time(extractor: Extractor) -> None:
-    """Stub seed 15: on the first- and third-generation Zen CPUs MediaPipe reads 13 frames of the held pinch as
+    """Stub seed 15: on the slower family-23 Zen and on the Zen 3 CPUs MediaPipe reads 13 frames of the held pinch as
     the mirror image, its aperture there 0.8 of the open hand's, and the close event came 14 frames late."""
     stage = make_stages(15, with_release=False)[0]
     errors = trajectory_errors(extractor.extract(stage.video, stage.truth.intrinsics), stage.truth)
