@@ -34,7 +34,7 @@ def test_a_plan_runs_on_the_s3_store(redis: Redis, redis_url: str, tmp_path: Pat
         Stack(env=env, port=free_port(), data=tmp_path) as stack,
         httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {API_KEY}"}, timeout=60) as client,
     ):
-        plan = wait(client, submit(client, ["pick up the cup"])["id"], timeout_s=300)
+        plan = wait(client, submit(client, ["pick up the cup"], seed="3")["id"], timeout_s=300)  # executes on the Panda
         assert plan["status"] == "succeeded", plan
         check_manifest(client, plan)
         manifest = Manifest.model_validate_json(store.get(plan["id"], "manifest.json"))

@@ -210,10 +210,10 @@ def _document(
             f"only {reached:.1%} of the waypoints are within reach of {robot.profile.name} (at least "
             f"{request.min_reached_fraction:.1%} needed); unreached frames: {_ranges(unreached)}"
         )
-        if request.calibration is None:
-            reason += "; this was the best of the profile's default camera placements, a calibration may do better"
     elif collisions.colliding_points:
         reason = _collision_reason(collisions)
+    if reason is not None and request.calibration is None:
+        reason += "; this was the best of the profile's default camera placements, a calibration may do better"
     return RobotCommands(
         robot=request.robot,
         description=robot_description(robot),

@@ -39,6 +39,17 @@ def test_points_driven_into_a_raised_table_are_reported_and_fail_the_plan() -> N
     assert report.colliding_points == len({i for i, p in enumerate(report.points) if p.collisions})
     assert all(report.points[i].min_distance < 0 for i in below)  # the TCP is inside the table: penetration
     assert caught.value.commands.status == "failed" and caught.value.commands.ik.reached_fraction == 1.0
+    assert "camera placements" not in str(caught.value)  # the request's own calibration
+
+
+def test_colliding_commands_on_the_default_placements_say_a_calibration_may_do_better() -> None:
+    request = _request(21).model_copy(update={"calibration": None, "table_height": 0.4})  # through the arm's base
+    with pytest.raises(ExecutionFailed, match="table") as caught:
+        execute(request)
+    assert caught.value.commands.calibration_source == "profile"
+    assert str(caught.value).endswith(
+        "this was the best of the profile's default camera placements, a calibration may do better"
+    )
 
 
 def test_an_arm_rolled_into_the_torso_collides_and_the_comfortable_posture_does_not() -> None:
