@@ -123,13 +123,16 @@ class HandKeypointDetector:
         name the other side, either the labels are wrong or a second hand is in the video: it is tracked again with
         two hands, the detections are linked into hands by continuity (_follow), and the hand whose labels favour
         the requested side most is kept; with never two hands at once, that is the one hand there is.
+
+        `on_frame(i)` is called after every read of frame i, in the order of the reads: the two-hand pass and the
+        backward passes read frames again.
         """
         detections, spent = self._run(frames, fps, 1, hand, on_frame)
         scores = [found[0].score for found in detections if found]
         if scores and sum(score >= 0.5 for score in scores) * 2 < len(scores):
             detections, more = self._run(frames, fps, 2, hand, on_frame)
             spent += more
-        picked, more = self._track_back(frames, fps, hand, _follow(detections))
+        picked, more = self._track_back(frames, fps, hand, _follow(detections), on_frame)
         return _track_of(picked, spent + more)
 
     def _run(
@@ -152,7 +155,12 @@ class HandKeypointDetector:
         return out, spent
 
     def _track_back(
-        self, frames: np.ndarray, fps: float, hand: HandSide, picked: list[Detection | None]
+        self,
+        frames: np.ndarray,
+        fps: float,
+        hand: HandSide,
+        picked: list[Detection | None],
+        on_frame: Callable[[int], None] | None,
     ) -> tuple[list[Detection | None], float]:
         """The followed hand's detections (`picked`, one per frame) with the frames before each re-detection filled
         in by tracking the hand backward from it; and the seconds spent inside MediaPipe.
@@ -183,6 +191,8 @@ class HandKeypointDetector:
                 self._clock_ms += _timestamp_ms(1, fps)
                 spent += seconds
                 calls_left -= 1
+                if on_frame is not None:
+                    on_frame(frame)
                 distances = [_distance(last, detection) for detection in found]
                 if not distances or min(distances) > LINK_HAND_SIZES:
                     break

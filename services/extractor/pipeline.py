@@ -118,10 +118,15 @@ class Extractor:
         if hand not in ("right", "left"):
             raise InvalidInput(f"hand must be 'right' or 'left', got {hand!r}")
         count = len(frames)
+        done = 0.0
 
         def frame_done(i: int) -> None:
+            # The forward pass sets the pace; a second pass over frames already read holds the progress where it
+            # is, and still gives a cancel its chance to stop the job.
+            nonlocal done
+            done = max(done, TRACKING_SHARE * (i + 1) / count)
             if on_progress is not None:
-                on_progress(TRACKING_SHARE * (i + 1) / count)
+                on_progress(done)
 
         track = self.detector.track(frames, fps, hand, frame_done)
         if not track.detected.any():

@@ -2,11 +2,13 @@
 the palm detector misses: found by tracking the hand backward from where it was found."""
 
 import numpy as np
+import pytest
 
 from services.extractor.evaluation import trajectory_errors
 from services.extractor.keypoints import MIRROR_SWAP, PRIME_FRAMES, HandTrack, mirrored_frames
-from services.extractor.pipeline import Extractor, _aperture_frames, _image_aperture_ratio
+from services.extractor.pipeline import TRACKING_SHARE, Extractor, _aperture_frames, _image_aperture_ratio
 from services.extractor.retarget_gripper import grasp_events
+from shared.errors import JobCanceled
 from shared.geometry import INDEX_TIP, THUMB_TIP, project
 from shared.video import decode_frames
 from tests.extractor.stub_stages import make_stages
@@ -144,3 +146,24 @@ def test_tracking_back_calls_the_landmarker_at_most_once_more_per_frame(extracto
     forward = 1 + PRIME_FRAMES + len(frames)
     assert forward < calls <= forward + len(frames)
     assert not track.detected[1::2].any() and track.detected[::2].mean() > 0.9
+
+
+def test_the_backward_passes_hold_the_progress_and_a_cancel_stops_them(extractor: Extractor) -> None:
+    """The backward passes read frames after the forward pass's last: the progress reported holds there (never
+    back), and a cancel raised from the callback during them stops the extraction."""
+    stage = make_stages(0, with_release=False)[0]
+    frames = decode_frames(stage.video)
+    frames[1::2] = 128  # a backward pass from every even frame
+    reported: list[float] = []
+    extractor.observe(frames, stage.truth.fps, "right", reported.append)
+    assert len(reported) > len(frames) and reported == sorted(reported)
+    assert reported[len(frames) - 1] == reported[-1] == pytest.approx(TRACKING_SHARE)
+
+    def cancel_after_the_forward_pass(fraction: float) -> None:
+        if len(reported) == len(frames):
+            raise JobCanceled("canceled")
+        reported.append(fraction)
+
+    reported.clear()
+    with pytest.raises(JobCanceled):
+        extractor.observe(frames, stage.truth.fps, "right", cancel_after_the_forward_pass)
