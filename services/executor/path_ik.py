@@ -10,6 +10,7 @@ Given several candidate target paths (the default calibration's placements), `so
 that reaches every waypoint clear of collisions, else the clear one that reaches the most, else the one that
 reaches the most."""
 
+import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -28,6 +29,11 @@ FIRST_CANDIDATES, FIRST_GOOD_MARGIN = 3, 0.05
 """The first waypoint fixes the IK branch of the whole path: a solution within 5% of a joint's range from its
 limit leaves the next waypoints little room, so up to 3 reached solutions are compared for their distance to the
 limits unless one is clear of them."""
+
+CLEAR_STEP = 0.1
+"""rad: a path counts as clear when its configurations are and so is the joint-linear motion between two of them,
+checked every CLEAR_STEP of the joint that moves most (a change of branch can sweep the arm through its base
+between two clear configurations, and the commands sample that motion)."""
 
 RECOVERY_RESTARTS = 2
 """Random seeds tried for a later waypoint that the warm start does not reach (after the comfortable posture)."""
@@ -144,8 +150,7 @@ def solve_best_path(
         path = solve_path(solver, candidate.targets, rng, initial_q, max_unreached=bound, free=free)
         if path is None:
             continue
-        clear = free is None or all(free(q) for q in path.path)
-        rank = (clear, sum(s.reached for s in path.solutions))
+        rank = (free is None or _clear(path.path, free), sum(s.reached for s in path.solutions))
         if rank > best_rank:
             best, best_rank = (candidate, path), rank
             if rank == (True, len(path.solutions)):
@@ -153,3 +158,14 @@ def solve_best_path(
     if best is None:
         raise ValueError("solve_best_path needs at least one candidate")
     return best
+
+
+def _clear(path: np.ndarray, free: Callable[[np.ndarray], bool]) -> bool:
+    """Whether the configurations (M, nq) and the joint-linear motion between them are `free` (CLEAR_STEP)."""
+    if not free(path[0]):
+        return False
+    for a, b in zip(path[:-1], path[1:]):
+        steps = max(1, math.ceil(float(np.abs(b - a).max()) / CLEAR_STEP))
+        if not all(free(a + (b - a) * (i / steps)) for i in range(1, steps + 1)):
+            return False
+    return True

@@ -9,7 +9,7 @@ import pytest
 from services.executor.alignment import AlignedPath
 from services.executor.ik import DampedLeastSquaresIK, IKOptions
 from services.executor.model import load_robot
-from services.executor.path_ik import PATH_OPTIONS, solve_best_path, solve_path
+from services.executor.path_ik import PATH_OPTIONS, _clear, solve_best_path, solve_path
 from services.executor.robots import PROFILES
 from shared.schemas.common import Calibration
 from tests.executor.fk_trajectories import collides, joint_path
@@ -160,3 +160,19 @@ def test_a_clear_path_is_kept_over_one_that_reaches_more_and_collides() -> None:
         assert all(free(q) for q in path.path)
     kept, path = solve_best_path(solver, [clear, colliding], 0)  # without `free` every path counts as clear
     assert kept is colliding and path.reached_fraction == 1.0
+
+
+def test_a_path_whose_motion_between_two_configurations_collides_is_not_clear() -> None:
+    """A collision that the arm sweeps through between two configurations of the IK path (a change of branch moves
+    a joint by radians in one step) counts, as the command points sample it: a band of joint 1's range that two
+    configurations straddle and none lies in."""
+    robot = load_robot("franka_panda")
+    a = robot.comfortable_q.copy()
+    b = a + np.r_[1.0, np.zeros(robot.nq - 1)]
+
+    def free(q: np.ndarray) -> bool:
+        return abs(q[0] - (a[0] + 0.5)) > 0.1
+
+    assert free(a) and free(b)
+    assert not _clear(np.array([a, b]), free)
+    assert _clear(np.array([a, a + 0.3 * (b - a)]), free)
