@@ -134,10 +134,10 @@ def solve_best_path(
     initial_q: np.ndarray | None = None,
     free: Callable[[np.ndarray], bool] | None = None,
 ) -> tuple[AlignedPath, PathSolution]:
-    """The first candidate path that reaches every waypoint and is clear (`free` at every configuration, i.e.
-    clear of collisions; every path without it), else the clear one that reaches the most, else the one that
-    reaches the most: commands that collide fail however much of the path they reach, those that reach most of it
-    may succeed.
+    """The first candidate path that reaches every waypoint and is clear (`free` at every configuration and along
+    the motion between them, `_clear`; every path without `free`), else the clear one that reaches the most, else
+    the one that reaches the most: commands that collide fail however much of the path they reach, those that
+    reach most of it may succeed.
     Candidates are taken one at a time (a lazy iterable aligns only those tried). Each is solved with a fresh
     generator seeded with `seed`, so the kept solution is the one its targets get when solved alone (a request
     carrying that calibration gets the same commands)."""
