@@ -17,10 +17,12 @@ from redis.retry import Retry
 
 from shared.settings import Settings
 
-CONNECT_TIMEOUT_S = 1.5
-COMMAND_TIMEOUT_S = 1.5
+CONNECT_TIMEOUT_S = 1.0
+COMMAND_TIMEOUT_S = 1.0
 """Longest wait for a connection or a reply. The gateway's commands take milliseconds, so a Redis silent for this
-long is hung; the margin is for an event loop busy with hundreds of requests, whose waits count here too."""
+long is hung; the margin is for an event loop busy with hundreds of requests, whose waits count here too. The
+second left of the 2 s is for the request's own work on a busy machine: at 1.5 s, a hung Redis's answer on the
+execution route once took 2.0 s in CI."""
 POOL_WAIT_S = 10.0
 """Longest a request waits for a pooled connection while all are busy (load: latency, not errors)."""
 HEALTH_CHECK_S = 30
