@@ -12,6 +12,9 @@ frame's depth. Prints issue 10's figures next to their bounds:
   percentile hands separately (their displacement error bound is 2 cm);
 - with the first frame's depth: median wrist position error, for every hand size;
 - grasp event offsets, robot fingertip direction error;
+- the same position, displacement and first-frame-depth errors with MediaPipe's keypoints replaced by the truth's
+  own, projected: the error the hand model alone leaves (its proportions against the test hand's), which no
+  better landmark can take out;
 - whole extraction of one 49-frame 832x480 stage in frames/s on one core, and the time per frame of each of
   its steps (decoding, MediaPipe, background tracking, reconstruction).
 
@@ -28,12 +31,18 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import cv2
+from dataclasses import replace
 
-from services.extractor.evaluation import Figures, figures
+import cv2
+import numpy as np
+
+from services.extractor.evaluation import Figures, figures, in_view
+from services.extractor.keypoints import HandTrack
 from services.extractor.lifting import decode_depth_png
-from services.extractor.pipeline import Extractor
+from services.extractor.pipeline import Extractor, Observation
 from shared.errors import StageFailed
+from shared.schemas.stage import HandTruth
+from shared.schemas.trajectory import HandTrajectory
 from shared.settings import get_settings
 from shared.video import decode_frames
 from tests.extractor.stub_stages import StubStage, make_stages
@@ -46,8 +55,23 @@ def row(name: str, value: float, unit: str, bound: str = "") -> None:
     print(f"  {name:<58} {value:9.3f} {unit:<8} {bound}")
 
 
-def measure(extractor: Extractor, stages: list[StubStage]) -> Figures:
-    truths, docs, depth_docs, failed = [], [], [], []
+def truth_observation(obs: Observation, truth: HandTruth) -> Observation:
+    """`obs` with MediaPipe's track replaced by the truth's keypoints, projected, in every frame where the hand is
+    fully in view (its world landmarks: the true keypoints about their centre, in camera axes, as MediaPipe's)."""
+    k = truth.intrinsics
+    points = np.array([f.keypoints_cam for f in truth.frames])
+    uv = points[..., :2] / points[..., 2:] * [k.fx, k.fy] + [k.cx, k.cy]
+    seen = in_view(truth)
+    uv[~seen] = np.nan
+    world = np.where(seen[:, None, None], points - points.mean(axis=1, keepdims=True), np.nan)
+    track = HandTrack(uv=uv, world=world, confidence=seen.astype(float), detected=seen, landmarker_s=0.0)
+    return replace(obs, track=track)
+
+
+def measure(extractor: Extractor, stages: list[StubStage]) -> tuple[Figures, Figures]:
+    """The figures of MediaPipe's keypoints, and of the truth's own (truth_observation)."""
+    truths, failed = [], []
+    docs: dict[str, list[HandTrajectory]] = {"mediapipe": [], "mediapipe depth": [], "truth": [], "truth depth": []}
     for stage in stages:
         frames = decode_frames(stage.video)
         try:
@@ -57,12 +81,17 @@ def measure(extractor: Extractor, stages: list[StubStage]) -> Figures:
             continue
         depth = decode_depth_png(stage.depth_png, (obs.height, obs.width))
         truths.append(stage.truth)
-        docs.append(extractor.reconstruct(obs, stage.truth.intrinsics, "request"))
-        depth_docs.append(extractor.reconstruct(obs, stage.truth.intrinsics, "request", depth))
-    return figures(truths, docs, depth_docs, extractor.retargeter, failed)
+        for name, seen in (("mediapipe", obs), ("truth", truth_observation(obs, stage.truth))):
+            docs[name].append(extractor.reconstruct(seen, stage.truth.intrinsics, "request"))
+            docs[f"{name} depth"].append(extractor.reconstruct(seen, stage.truth.intrinsics, "request", depth))
+    return (
+        figures(truths, docs["mediapipe"], docs["mediapipe depth"], extractor.retargeter, failed),
+        figures(truths, docs["truth"], docs["truth depth"], extractor.retargeter),
+    )
 
 
-def report(name: str, f: Figures, displacement_bound: str, full: bool) -> None:
+def report(name: str, measured: tuple[Figures, Figures], displacement_bound: str, full: bool) -> None:
+    f, oracle = measured
     found = [o for o in f.event_offsets if o is not None]
     print(f"{name}:" + (f" ({f.failed_videos} videos without a hand MediaPipe found)" if f.failed_videos else ""))
     row("hand detected (fully in view)", 100 * f.detected, "%", ">= 95")
@@ -77,6 +106,11 @@ def report(name: str, f: Figures, displacement_bound: str, full: bool) -> None:
         row("grasp events: largest offset", max((abs(o) for o in found), default=float("nan")), "frames", "<= 2")
         row("grasp events: extra", f.extra_events, "", "0")
         row("robot fingertip direction error (median)", f.fingertip_deg, "deg", "<= 15")
+    assert oracle.depth_position_m is not None
+    print("  the same with the truth's own 2D keypoints for MediaPipe's (the hand model's share of the error):")
+    row("true intrinsics: median wrist position error", 100 * oracle.position_m, "cm")
+    row("true intrinsics: median displacement error", 100 * oracle.displacement_m, "cm")
+    row("first-frame depth: median wrist position error", 100 * oracle.depth_position_m, "cm")
 
 
 def speed(extractor: Extractor, stage: StubStage, name: str) -> None:
