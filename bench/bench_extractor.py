@@ -36,7 +36,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from services.extractor.evaluation import Figures, figures, in_view
+from services.extractor.evaluation import Figures, figures, in_view, true_pixels
 from services.extractor.keypoints import HandTrack
 from services.extractor.lifting import decode_depth_png
 from services.extractor.pipeline import Extractor, Observation
@@ -58,9 +58,8 @@ def row(name: str, value: float, unit: str, bound: str = "") -> None:
 def truth_observation(obs: Observation, truth: HandTruth) -> Observation:
     """`obs` with MediaPipe's track replaced by the truth's keypoints, projected, in every frame where the hand is
     fully in view (its world landmarks: the true keypoints about their centre, in camera axes, as MediaPipe's)."""
-    k = truth.intrinsics
     points = np.array([f.keypoints_cam for f in truth.frames])
-    uv = points[..., :2] / points[..., 2:] * [k.fx, k.fy] + [k.cx, k.cy]
+    uv = true_pixels(truth)
     seen = in_view(truth)
     uv[~seen] = np.nan
     world = np.where(seen[:, None, None], points - points.mean(axis=1, keepdims=True), np.nan)

@@ -107,13 +107,18 @@ def fingertip_direction_errors(doc: HandTrajectory, truth: HandTruth, retargeter
     return np.degrees(np.arccos(np.clip(np.einsum("tfi,tfi->tf", human, robot), -1.0, 1.0)))
 
 
-def in_view(truth: HandTruth) -> np.ndarray:
-    """(T,) bool: all 21 true keypoints project inside the frame (the hand is fully in view)."""
+def true_pixels(truth: HandTruth) -> np.ndarray:
+    """(T, 21, 2) the true keypoints projected into each frame with the truth's intrinsics, pixels."""
     k = truth.intrinsics
     points = np.array([f.keypoints_cam for f in truth.frames])
-    u = points[..., 0] / points[..., 2] * k.fx + k.cx
-    v = points[..., 1] / points[..., 2] * k.fy + k.cy
-    return np.all((points[..., 2] > 0) & (u >= 0) & (u < truth.width) & (v >= 0) & (v < truth.height), axis=1)
+    return points[..., :2] / points[..., 2:] * [k.fx, k.fy] + [k.cx, k.cy]
+
+
+def in_view(truth: HandTruth) -> np.ndarray:
+    """(T,) bool: all 21 true keypoints project inside the frame (the hand is fully in view)."""
+    depth = np.array([f.keypoints_cam for f in truth.frames])[..., 2]
+    u, v = np.moveaxis(true_pixels(truth), -1, 0)
+    return np.all((depth > 0) & (u >= 0) & (u < truth.width) & (v >= 0) & (v < truth.height), axis=1)
 
 
 @dataclass(frozen=True)
