@@ -1,6 +1,7 @@
 """MP4 video I/O with PyAV: H.264 High, yuv420p, faststart, so that browsers play and seek it."""
 
 import io
+import math
 import tempfile
 from dataclasses import dataclass
 from fractions import Fraction
@@ -8,12 +9,21 @@ from fractions import Fraction
 import av
 import numpy as np
 
-from shared.errors import InvalidInput
+from shared.errors import InvalidInput, PayloadTooLarge
 
 ENCODER_THREADS = 2
 """libx264's threads. Its output bytes depend on how many it uses, and by default it picks that from the
 machine's cores; a fixed count makes a video the same bytes on every machine (the test hands' videos, and so what
 MediaPipe sees in them, included). Encoding a plan's few hundred frames is not where its time goes."""
+
+FRAME_BUDGET_BYTES = 2**31
+"""Decoded RGB frames the extractor holds at most (2 GiB): its tracking reads frames again (backward passes), so it
+holds them all at once, and a minute of 1080p at 30 fps takes 11 GB. A video whose frames take more is decoded at
+a reduced size (working_size). MediaPipe finds the palm in the whole frame at 192x192 and reads the landmarks from
+a 224x224 crop of the hand, so a frame of about the planner's 832x480 loses it little."""
+MIN_WORKING_SIDE = 240
+"""The shorter side, pixels, below which a video is not reduced to fit FRAME_BUDGET_BYTES but refused: a hand a
+fifth of such a frame is 50 pixels across, too few for the palm detector."""
 
 
 @dataclass(frozen=True)
@@ -72,15 +82,48 @@ def probe(data: bytes) -> VideoInfo:
         return VideoInfo(count, float(rate), ctx.width, ctx.height, ctx.name, ctx.profile, ctx.pix_fmt)
 
 
-def decode_frames(data: bytes, last: int | None = None) -> np.ndarray:
-    """All frames (or only the last `last`) as RGB uint8 (T, H, W, 3)."""
+def working_size(width: int, height: int, frames: int, budget_bytes: int = FRAME_BUDGET_BYTES) -> tuple[int, int]:
+    """The (width, height) a video of `frames` frames of width x height is decoded at for extraction: its own, or
+    scaled down (its aspect kept) until its RGB frames fit `budget_bytes`. PayloadTooLarge where that would leave
+    the shorter side under MIN_WORKING_SIDE."""
+    scale = min(1.0, math.sqrt(budget_bytes / (3 * width * height * max(frames, 1))))
+    if scale == 1.0:
+        return width, height
+    size = (int(width * scale), int(height * scale))
+    if min(size) < MIN_WORKING_SIDE:
+        raise PayloadTooLarge(
+            f"video is too long to extract at once: its {frames} frames of {width}x{height} would have to be "
+            f"reduced to {size[0]}x{size[1]}; at most {budget_bytes // (3 * width * height)} frames at this size"
+        )
+    return size
+
+
+def decode_frames(data: bytes, last: int | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+    """All frames (or only the last `last`) as RGB uint8 (T, H, W, 3), at `size` (width, height) when given, else at
+    the first frame's; a frame of another size is resized to it by area averaging. The frames are decoded into one
+    array sized by a count of the video's packets, so a long video takes its decoded size in memory once, not
+    twice."""
+    counted = probe(data).frames
+    out: np.ndarray | None = None
+    extra: list[np.ndarray] = []  # frames beyond the packets' count, should a container hide any
+    count = 0
     with _open(data) as container:
         try:
-            frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+            for frame in container.decode(video=0):
+                width, height = size or ((frame.width, frame.height) if out is None else (out.shape[2], out.shape[1]))
+                if (frame.width, frame.height) != (width, height):
+                    frame = frame.reformat(width=width, height=height, interpolation="AREA")
+                rgb = frame.to_ndarray(format="rgb24")
+                if out is None:
+                    out = np.empty((max(counted, 1), *rgb.shape), np.uint8)
+                if count < len(out):
+                    out[count] = rgb
+                else:
+                    extra.append(rgb)
+                count += 1
         except av.error.FFmpegError as exc:
             raise InvalidInput(f"the video could not be decoded: {exc}") from None
-    if not frames:
+    if out is None:
         raise InvalidInput("the video holds no frames")
-    if last is not None:
-        frames = frames[-last:]
-    return np.stack(frames)
+    frames = np.concatenate([out, np.stack(extra)]) if extra else out[:count]
+    return frames[-last:].copy() if last is not None else frames

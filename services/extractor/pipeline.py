@@ -20,7 +20,7 @@ Everything heavy (the MediaPipe model, the Pinocchio hand) is built once per Ext
 """
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +41,7 @@ from shared.errors import InvalidInput, StageFailed
 from shared.geometry import INDEX_TIP, THUMB_TIP, default_intrinsics, intrinsics_problem
 from shared.schemas.common import HandSide, Intrinsics
 from shared.schemas.trajectory import HandTrajectory
-from shared.video import decode_frames, probe
+from shared.video import FRAME_BUDGET_BYTES, decode_frames, probe, working_size
 
 ProgressCallback = Callable[[float], None]
 """Called with the extraction's progress in 0..1 between frames; may raise to stop (shared.errors.JobCanceled)."""
@@ -67,6 +67,8 @@ class ExtractorConfig:
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
+    frame_budget_bytes: int = FRAME_BUDGET_BYTES
+    """Decoded frames held at most: a video whose frames take more is decoded at a reduced size (working_size)."""
 
 
 class Extractor:
@@ -104,17 +106,24 @@ class Extractor:
         depth_png: optional 16-bit PNG of the first frame's depth in millimetres (0 = unknown).
         fps: frame rate; read from the MP4 when None, required for frames.
         """
-        frames, fps = self._decode(video, fps)
-        height, width = frames.shape[1:3]
+        frames, fps, size = self._decode(video, fps)
+        width, height = size
         k, source = self._intrinsics(intrinsics, intrinsics_source, width, height)
         depth = decode_depth_png(depth_png, (height, width)) if depth_png is not None else None
-        observation = self.observe(frames, fps, hand, on_progress)
+        observation = self.observe(frames, fps, hand, on_progress, size)
         return self.reconstruct(observation, k, source, depth, grasp_candidates)
 
     def observe(
-        self, frames: np.ndarray, fps: float, hand: HandSide, on_progress: ProgressCallback | None = None
+        self,
+        frames: np.ndarray,
+        fps: float,
+        hand: HandSide,
+        on_progress: ProgressCallback | None = None,
+        size: tuple[int, int] | None = None,
     ) -> Observation:
-        """Steps 2 and the tracking half of 4: what does not depend on intrinsics or depth."""
+        """Steps 2 and the tracking half of 4: what does not depend on intrinsics or depth. `size` is the video's
+        own (width, height) where the frames were decoded smaller (working_size): the observation is in its
+        pixels."""
         if hand not in ("right", "left"):
             raise InvalidInput(f"hand must be 'right' or 'left', got {hand!r}")
         count = len(frames)
@@ -132,7 +141,13 @@ class Extractor:
         if not track.detected.any():
             raise StageFailed(f"no {hand} hand was found in any of the video's {count} frames", frames=count)
         background = camera_motion.track_background(frames, track.uv, fps)
-        return Observation(fps, frames.shape[2], frames.shape[1], hand, track, background)
+        width, height = frames.shape[2], frames.shape[1]
+        own_width, own_height = size or (width, height)
+        if (own_width, own_height) != (width, height):
+            # MediaPipe's keypoints are fractions of the frame it saw, the same fractions of the video's own.
+            track = replace(track, uv=track.uv * np.array([own_width / width, own_height / height]))
+            background = replace(background, scale=background.scale * width / own_width)
+        return Observation(fps, own_width, own_height, hand, track, background)
 
     def reconstruct(
         self,
@@ -196,19 +211,22 @@ class Extractor:
             )
         )
 
-    @staticmethod
-    def _decode(video: bytes | np.ndarray, fps: float | None) -> tuple[np.ndarray, float]:
+    def _decode(self, video: bytes | np.ndarray, fps: float | None) -> tuple[np.ndarray, float, tuple[int, int]]:
+        """The frames (at working_size for a video file), the frame rate and the video's own (width, height)."""
         if isinstance(video, (bytes, bytearray, memoryview)):
             data = bytes(video)
-            rate: float | None = fps or probe(data).fps
-            frames = decode_frames(data)
+            info = probe(data)
+            rate: float | None = fps or info.fps
+            size = (info.width, info.height)
+            frames = decode_frames(data, size=working_size(*size, info.frames, self.config.frame_budget_bytes))
         else:
             frames, rate = np.asarray(video), fps
             if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
                 raise InvalidInput(f"frames must be (T, H, W, 3) uint8 RGB, got {frames.shape} {frames.dtype}")
+            size = (frames.shape[2], frames.shape[1])
         if rate is None or not np.isfinite(rate) or rate <= 0:
             raise InvalidInput(f"the video's frame rate must be a positive number, got {rate}")
-        return frames, float(rate)
+        return frames, float(rate), size
 
     @staticmethod
     def _intrinsics(

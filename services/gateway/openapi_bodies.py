@@ -84,7 +84,10 @@ EXTRACTION_REQUEST_BODY = _body(
         "video": {
             "type": "string",
             "format": "binary",
-            "description": "MP4 or MOV; at most 200 MiB, 2000 frames, 3840 pixels a side",
+            "description": (
+                "MP4 or MOV; at most 200 MiB, 2000 frames, 3840 pixels a side; a video whose decoded frames exceed "
+                "2 GiB is extracted at a reduced size (413 where that would leave under 240 pixels a side)"
+            ),
         },
         "depth": _DEPTH,
         **{k: _OPTION_FIELDS[k] for k in ("robot", "intrinsics", "calibration", "hand", "table_height")},

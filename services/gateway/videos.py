@@ -3,7 +3,7 @@
 from dataclasses import dataclass
 
 from shared.errors import InvalidInput, PayloadTooLarge, UnsupportedMedia
-from shared.video import probe
+from shared.video import probe, working_size
 
 MAX_VIDEO_BYTES = 200 * 1024 * 1024
 MAX_FRAMES = 2000
@@ -29,4 +29,5 @@ def check_video(data: bytes) -> VideoUpload:
         raise PayloadTooLarge(f"video has {info.frames} frames; at most {MAX_FRAMES}")
     if max(info.width, info.height) > MAX_SIDE:
         raise PayloadTooLarge(f"video is {info.width}x{info.height}; at most {MAX_SIDE} pixels a side")
+    working_size(info.width, info.height, info.frames)  # raises PayloadTooLarge where it cannot be reduced
     return VideoUpload(data, info.width, info.height, info.frames, info.fps)

@@ -132,6 +132,19 @@ def test_extraction_with_intrinsics_in_millimetres_is_422(api: httpx.Client, red
     assert_nothing_happened(redis, settings)
 
 
+def test_an_extraction_of_a_video_too_long_to_decode_at_once_is_413(
+    api: httpx.Client, redis: Redis, settings: Settings
+) -> None:
+    """2000 frames of 3840x160 (within the frame and side limits) take 3.7 GB decoded; reduced to the extractor's
+    frame budget they would be 122 pixels high, too few to find a hand in: refused before anything is stored."""
+    band = np.full((160, 3840, 3), 128, np.uint8)
+    video = encode_mp4(np.broadcast_to(band, (2000, *band.shape)), 16.0)
+    response = api.post("/v1/extractions", files=[("video", ("long.mp4", video, "video/mp4"))])
+    assert response.status_code == 413, response.text
+    assert "at most 1165 frames at this size" in response.json()["detail"]
+    assert_nothing_happened(redis, settings)
+
+
 def test_a_refused_request_frees_its_idempotency_key_at_once(
     api: httpx.Client, redis: Redis, settings: Settings
 ) -> None:
