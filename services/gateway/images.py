@@ -99,11 +99,14 @@ def depth_png(data: bytes, size: tuple[int, int], transform: ImageTransform | No
         depth: Image.Image = Image.open(io.BytesIO(data))
         if depth.format != "PNG" or depth.mode not in ("I;16", "I;16B", "I"):
             raise InvalidInput(f"depth must be a 16-bit PNG in millimetres, got {depth.format} mode {depth.mode}")
+        # Its size is in the header: a map of the wrong size is refused before its pixels are decompressed.
+        if depth.size != size:
+            raise InvalidInput(
+                f"depth is {depth.size[0]}x{depth.size[1]} but must match its image, {size[0]}x{size[1]}"
+            )
         depth.load()
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombError):
         raise InvalidInput("depth is not a readable 16-bit PNG") from None
-    if depth.size != size:
-        raise InvalidInput(f"depth is {depth.size[0]}x{depth.size[1]} but must match its image, {size[0]}x{size[1]}")
     if transform is not None:
         scaled = (math.ceil(size[0] * transform.scale), math.ceil(size[1] * transform.scale))
         left, top = int(transform.offset_x), int(transform.offset_y)
