@@ -31,26 +31,33 @@ class VideoInfo:
     frames: int
     fps: float
     width: int
+    """As displayed: the coded frame's, turned by `quarter_turns`."""
     height: int
     codec: str
     profile: str | None
     pix_fmt: str | None
+    quarter_turns: int = 0
+    """Quarter turns counterclockwise (0-3) from the coded frame to the displayed one: a phone's portrait video is
+    coded landscape with a display rotation, which players apply and so does decode_frames."""
 
 
-def encode_mp4(frames: np.ndarray, fps: float, crf: int = 18) -> bytes:
-    """Encode RGB uint8 frames (T, H, W, 3) as H.264 High / yuv420p with the moov atom first."""
+def encode_mp4(frames: np.ndarray, fps: float, crf: int = 18, quarter_turns: int = 0) -> bytes:
+    """Encode RGB uint8 frames (T, H, W, 3) as H.264 High / yuv420p with the moov atom first, to be displayed turned
+    `quarter_turns` counterclockwise (a display rotation, as a phone records portrait video)."""
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
         raise ValueError(f"frames must be (T, H, W, 3) uint8, got {frames.shape} {frames.dtype}")
     # faststart rewrites the file in a second pass, which needs a real file rather than a BytesIO.
     with tempfile.NamedTemporaryFile(suffix=".mp4") as tmp:
-        _write_mp4(tmp.name, frames, fps, crf)
+        _write_mp4(tmp.name, frames, fps, crf, quarter_turns)
         return tmp.read()
 
 
-def _write_mp4(path: str, frames: np.ndarray, fps: float, crf: int) -> None:
+def _write_mp4(path: str, frames: np.ndarray, fps: float, crf: int, quarter_turns: int) -> None:
     with av.open(path, mode="w", format="mp4", options={"movflags": "+faststart"}) as container:
         stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1000))
         stream.width, stream.height = frames.shape[2], frames.shape[1]
+        if quarter_turns % 4:
+            stream.set_display_rotation(90 * (quarter_turns % 4))
         stream.pix_fmt = "yuv420p"
         stream.profile = "high"
         stream.options = {"crf": str(crf), "preset": "veryfast", "threads": str(ENCODER_THREADS)}
@@ -73,13 +80,26 @@ def _open(data: bytes) -> av.container.InputContainer:
 
 
 def probe(data: bytes) -> VideoInfo:
-    """Read the header and count frames by demuxing (no decoding)."""
+    """Read the header, count frames by demuxing and decode the first frame for its display rotation."""
     with _open(data) as container:
         stream = container.streams.video[0]
         count = sum(1 for packet in container.demux(stream) if packet.size)
         rate = stream.average_rate or stream.guessed_rate or 0
         ctx = stream.codec_context
-        return VideoInfo(count, float(rate), ctx.width, ctx.height, ctx.name, ctx.profile, ctx.pix_fmt)
+        turns = _quarter_turns(data)
+        width, height = (ctx.height, ctx.width) if turns % 2 else (ctx.width, ctx.height)
+        return VideoInfo(count, float(rate), width, height, ctx.name, ctx.profile, ctx.pix_fmt, turns)
+
+
+def _quarter_turns(data: bytes) -> int:
+    """The first frame's display rotation in quarter turns counterclockwise (0-3), to the nearest; 0 where it does
+    not decode (decode_frames says why)."""
+    with _open(data) as container:
+        try:
+            frame = next(container.decode(video=0), None)
+        except av.error.FFmpegError:
+            return 0
+    return 0 if frame is None else round(frame.rotation / 90) % 4
 
 
 def working_size(width: int, height: int, frames: int, budget_bytes: int = FRAME_BUDGET_BYTES) -> tuple[int, int]:
@@ -99,21 +119,24 @@ def working_size(width: int, height: int, frames: int, budget_bytes: int = FRAME
 
 
 def decode_frames(data: bytes, last: int | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
-    """All frames (or only the last `last`) as RGB uint8 (T, H, W, 3), at `size` (width, height) when given, else at
-    the first frame's; a frame of another size is resized to it by area averaging. The frames are decoded into one
-    array sized by a count of the video's packets, so a long video takes its decoded size in memory once, not
-    twice."""
-    counted = probe(data).frames
+    """All frames (or only the last `last`) as RGB uint8 (T, H, W, 3), upright as displayed (VideoInfo.quarter_turns),
+    at `size` (width, height) when given, else at the first frame's; a frame of another size is resized to it by
+    area averaging. The frames are decoded into one array sized by a count of the video's packets, so a long video
+    takes its decoded size in memory once, not twice."""
+    info = probe(data)
+    counted, turns = info.frames, info.quarter_turns
     out: np.ndarray | None = None
     extra: list[np.ndarray] = []  # frames beyond the packets' count, should a container hide any
     count = 0
     with _open(data) as container:
         try:
             for frame in container.decode(video=0):
-                width, height = size or ((frame.width, frame.height) if out is None else (out.shape[2], out.shape[1]))
-                if (frame.width, frame.height) != (width, height):
-                    frame = frame.reformat(width=width, height=height, interpolation="AREA")
-                rgb = frame.to_ndarray(format="rgb24")
+                shown = (frame.height, frame.width) if turns % 2 else (frame.width, frame.height)
+                width, height = size or (shown if out is None else (out.shape[2], out.shape[1]))
+                if shown != (width, height):
+                    coded = (height, width) if turns % 2 else (width, height)
+                    frame = frame.reformat(width=coded[0], height=coded[1], interpolation="AREA")
+                rgb = np.rot90(frame.to_ndarray(format="rgb24"), turns)
                 if out is None:
                     out = np.empty((max(counted, 1), *rgb.shape), np.uint8)
                 if count < len(out):

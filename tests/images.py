@@ -23,9 +23,10 @@ def _chunk(kind: bytes, payload: bytes) -> bytes:
     return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
 
 
-def huge_png_header(width: int, height: int) -> bytes:
-    """A PNG that declares width x height pixels but carries almost no data (a decompression-bomb probe)."""
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+def huge_png_header(width: int, height: int, bit_depth: int = 8) -> bytes:
+    """A greyscale PNG that declares width x height pixels but carries almost no data (a decompression-bomb
+    probe)."""
+    ihdr = struct.pack(">IIBBBBB", width, height, bit_depth, 0, 0, 0, 0)
     return (
         b"\x89PNG\r\n\x1a\n"
         + _chunk(b"IHDR", ihdr)

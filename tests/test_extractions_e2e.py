@@ -2,8 +2,6 @@
 
 import io
 import json
-import struct
-import zlib
 
 import httpx
 import numpy as np
@@ -20,7 +18,7 @@ from shared.settings import Settings
 from shared.video import encode_mp4
 from tests.conftest import API_KEY
 from tests.gateway.test_plan_validation import assert_nothing_happened
-from tests.images import scene
+from tests.images import huge_png_header, scene
 from tests.test_plans_e2e import submit, wait
 
 K = default_intrinsics(832, 480)
@@ -132,24 +130,14 @@ def test_bad_extraction_uploads_are_4xx(api: httpx.Client, redis: Redis, setting
     assert_nothing_happened(redis, settings)
 
 
-def _png_header(width: int, height: int) -> bytes:
-    """A 16-bit greyscale PNG's signature and header, then an image data chunk that is not zlib: readable as far as
-    its size, never decodable."""
-
-    def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
-
-    header = struct.pack(">IIBBBBB", width, height, 16, 0, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", b"\0" * 64) + chunk(b"IEND", b"")
-
-
 def test_depth_of_the_wrong_size_is_refused_from_its_header(
     api: httpx.Client, redis: Redis, settings: Settings
 ) -> None:
     """An 8000x8000 map (64 megapixels, 256 MB decoded) for a 640x480 video: its size is refused before its pixels
-    are decompressed, which would fail on this one."""
+    are decompressed (this one's would not fill a row)."""
     video = encode_mp4(np.full((3, 480, 640, 3), 128, np.uint8), 16.0)
-    parts = [("video", ("a.mp4", video, "video/mp4")), ("depth", ("d.png", _png_header(8000, 8000), "image/png"))]
+    depth = huge_png_header(8000, 8000, bit_depth=16)
+    parts = [("video", ("a.mp4", video, "video/mp4")), ("depth", ("d.png", depth, "image/png"))]
     response = api.post("/v1/extractions", files=parts)
     assert response.status_code == 422, response.text
     assert response.json()["detail"] == "depth is 8000x8000 but must match its image, 640x480"

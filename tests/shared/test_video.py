@@ -1,5 +1,6 @@
-"""shared.video: the encoder gives the same bytes on any machine; frames decode at a reduced size where a video's
-frames would not fit the extractor's frame budget, and a video that cannot be reduced that far is refused."""
+"""shared.video: the encoder gives the same bytes on any machine; frames decode upright as a player shows them and at
+a reduced size where a video's frames would not fit the extractor's frame budget, and a video that cannot be reduced
+that far is refused."""
 
 import os
 import subprocess
@@ -12,7 +13,7 @@ import pytest
 
 from services.gateway.videos import MAX_FRAMES, MAX_SIDE
 from shared.errors import PayloadTooLarge
-from shared.video import FRAME_BUDGET_BYTES, MIN_WORKING_SIDE, decode_frames, encode_mp4, working_size
+from shared.video import FRAME_BUDGET_BYTES, MIN_WORKING_SIDE, decode_frames, encode_mp4, probe, working_size
 from tests.extractor.stub_stages import tabletop
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,6 +55,17 @@ def test_frames_decode_at_a_reduced_size_by_area_averaging() -> None:
     assert np.abs(reduced.astype(int) - area).mean() < 1.0
     assert np.array_equal(decode_frames(video, last=3, size=(128, 80)), reduced[-3:])
     assert np.array_equal(decode_frames(video, size=(256, 160)), full)
+
+
+@pytest.mark.parametrize("turns", [1, 2, 3])
+def test_a_video_with_a_display_rotation_decodes_upright(turns: int) -> None:
+    """Coded turned clockwise and shown turned back counterclockwise, as a phone records a portrait video."""
+    upright = _panning_scene()
+    video = encode_mp4(np.ascontiguousarray(np.rot90(upright, -turns, axes=(1, 2))), 16.0, quarter_turns=turns)
+    info = probe(video)
+    assert (info.width, info.height, info.quarter_turns) == (256, 160, turns)
+    assert np.abs(decode_frames(video).astype(int) - upright).mean() < 3.0  # H.264's loss alone: 2 levels
+    assert decode_frames(video, size=(128, 80)).shape == (12, 80, 128, 3)
 
 
 @pytest.mark.parametrize(
