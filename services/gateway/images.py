@@ -1,14 +1,17 @@
 """Uploaded images: checked from their header before anything is decoded, then turned into the planner's frame.
 
-The planner sees 832x480. An image of another shape is scaled to cover that frame and centre-cropped; the
-transform is returned so that intrinsics given for the uploaded image can be mapped onto the planner frame.
+The planner sees 832x480. An image is first turned upright as its EXIF orientation says (a phone stores a portrait
+photo landscape, as the sensor took it, and the turn that shows it upright); every size below, the intrinsics' and
+the depth map's included, is the upright image's. An image of another shape is scaled to cover that frame and
+centre-cropped; the transform is returned so that intrinsics given for the uploaded image can be mapped onto the
+planner frame.
 """
 
 import io
 import math
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image, ImageOps, UnidentifiedImageError
 
 from shared.errors import InvalidInput, PayloadTooLarge, UnsupportedMedia
 from shared.schemas.common import ImageTransform
@@ -18,6 +21,9 @@ MAX_PIXELS = 40_000_000
 MIN_SIDE = 32
 """Pixels; a smaller image scaled up to the planner frame (26x or more) shows the planner nothing to plan on."""
 FORMATS = ("PNG", "JPEG", "WEBP")
+EXIF_ORIENTATION = 0x0112
+TURNED = (5, 6, 7, 8)
+"""EXIF orientations that turn the stored image by a quarter turn, swapping its width and height."""
 WIDTH, HEIGHT = 832, 480
 
 # Pillow's own bomb guard fires at twice this; our check below answers first, with a clear message.
@@ -42,7 +48,7 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         raise UnsupportedMedia("image is not a PNG, JPEG or WebP image") from None
     if image.format not in FORMATS:
         raise UnsupportedMedia(f"image format {image.format} is not accepted; send PNG, JPEG or WebP")
-    width, height = image.size
+    width, height = image.size[::-1] if _orientation(image) in TURNED else image.size
     if width * height > MAX_PIXELS:
         raise PayloadTooLarge(
             f"image is {width}x{height} ({width * height / 1e6:.0f} megapixels); at most {MAX_PIXELS // 10**6}"
@@ -53,8 +59,9 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
     size = (math.ceil(width * scale), math.ceil(height * scale))
     offset = ((size[0] - WIDTH) // 2, (size[1] - HEIGHT) // 2)
     try:
-        image.draft("RGB", size)  # JPEG: decode at a reduced DCT scale when the target is much smaller
-        image = image.convert("RGB")
+        # JPEG: decode at a reduced DCT scale when the target is much smaller (the stored image's own axes).
+        image.draft("RGB", size[::-1] if _orientation(image) in TURNED else size)
+        image = ImageOps.exif_transpose(image).convert("RGB")
     except (OSError, SyntaxError, ValueError) as exc:
         raise InvalidInput(f"image is truncated or corrupt ({exc})") from None
     frame = resize_bicubic(
@@ -74,6 +81,14 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         offset_y=offset[1],
     )
     return out.getvalue(), transform
+
+
+def _orientation(image: Image.Image) -> int:
+    """The image's EXIF orientation (1: stored upright), 1 where its EXIF cannot be read."""
+    try:
+        return int(image.getexif().get(EXIF_ORIENTATION, 1))
+    except (OSError, SyntaxError, ValueError, TypeError):
+        return 1
 
 
 def resize_bicubic(
