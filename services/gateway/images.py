@@ -61,7 +61,7 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
     try:
         # JPEG: decode at a reduced DCT scale when the target is much smaller (the stored image's own axes).
         image.draft("RGB", size[::-1] if _orientation(image) in TURNED else size)
-        image = ImageOps.exif_transpose(image).convert("RGB")
+        image = _rgb(ImageOps.exif_transpose(image))
     except (OSError, SyntaxError, ValueError) as exc:
         raise InvalidInput(f"image is truncated or corrupt ({exc})") from None
     frame = resize_bicubic(
@@ -81,6 +81,15 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         offset_y=offset[1],
     )
     return out.getvalue(), transform
+
+
+def _rgb(image: Image.Image) -> Image.Image:
+    """The image in 8-bit RGB. A 16-bit greyscale PNG (Pillow's modes I;16 and I) is scaled from its 16-bit range:
+    Pillow's own conversion clips it at 255, which leaves nearly every pixel white."""
+    if image.mode.startswith("I"):
+        grey = np.asarray(image, dtype=np.float64) / 257.0
+        image = Image.fromarray(np.clip(np.round(grey), 0, 255).astype(np.uint8), "L")
+    return image.convert("RGB")
 
 
 def _orientation(image: Image.Image) -> int:

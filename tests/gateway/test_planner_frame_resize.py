@@ -49,3 +49,16 @@ def test_a_photo_stored_turned_is_planned_upright(orientation: int, turns: int) 
         np.asarray(Image.open(io.BytesIO(frame))).astype(int) - np.asarray(Image.open(io.BytesIO(expected)))
     )
     assert difference.mean() < 4.0  # JPEG's loss on two different stored images
+
+
+def test_a_16_bit_greyscale_png_is_planned_in_its_own_range() -> None:
+    grey = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
+    wide, narrow = io.BytesIO(), io.BytesIO()
+    Image.fromarray(grey.astype(np.uint16) * 257).save(wide, format="PNG")
+    Image.fromarray(grey).save(narrow, format="PNG")
+    frame, _ = to_planner_frame(wide.getvalue())
+    expected, _ = to_planner_frame(narrow.getvalue())
+    difference = np.abs(
+        np.asarray(Image.open(io.BytesIO(frame))).astype(int) - np.asarray(Image.open(io.BytesIO(expected)))
+    )
+    assert difference.max() <= 1
