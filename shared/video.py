@@ -31,8 +31,8 @@ class VideoInfo:
     frames: int
     fps: float
     width: int
-    """As displayed: the coded frame's, turned by `quarter_turns`."""
     height: int
+    """Width and height as displayed: the coded frame's, turned by `quarter_turns`."""
     codec: str
     profile: str | None
     pix_fmt: str | None

@@ -48,7 +48,8 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
         raise UnsupportedMedia("image is not a PNG, JPEG or WebP image") from None
     if image.format not in FORMATS:
         raise UnsupportedMedia(f"image format {image.format} is not accepted; send PNG, JPEG or WebP")
-    width, height = image.size[::-1] if _orientation(image) in TURNED else image.size
+    turned = _orientation(image) in TURNED
+    width, height = image.size[::-1] if turned else image.size
     if width * height > MAX_PIXELS:
         raise PayloadTooLarge(
             f"image is {width}x{height} ({width * height / 1e6:.0f} megapixels); at most {MAX_PIXELS // 10**6}"
@@ -60,7 +61,7 @@ def to_planner_frame(data: bytes) -> tuple[bytes, ImageTransform]:
     offset = ((size[0] - WIDTH) // 2, (size[1] - HEIGHT) // 2)
     try:
         # JPEG: decode at a reduced DCT scale when the target is much smaller (the stored image's own axes).
-        image.draft("RGB", size[::-1] if _orientation(image) in TURNED else size)
+        image.draft("RGB", size[::-1] if turned else size)
         image = _rgb(ImageOps.exif_transpose(image))
     except (OSError, SyntaxError, ValueError) as exc:
         raise InvalidInput(f"image is truncated or corrupt ({exc})") from None
