@@ -72,11 +72,16 @@ def _open(data: bytes) -> av.container.InputContainer:
     try:
         container = av.open(io.BytesIO(data), mode="r")
     except (av.error.FFmpegError, ValueError) as exc:
-        raise InvalidInput(f"not a readable video: {exc}") from None
+        raise InvalidInput(f"not a readable video ({_reason(exc)})") from None
     if not container.streams.video:
         container.close()
         raise InvalidInput("the file holds no video stream")
     return container
+
+
+def _reason(error: Exception) -> str:
+    """FFmpeg's own words for an error, without its error number and the '<none>' file name of an in-memory file."""
+    return getattr(error, "strerror", None) or str(error)
 
 
 def probe(data: bytes) -> VideoInfo:
@@ -145,7 +150,7 @@ def decode_frames(data: bytes, last: int | None = None, size: tuple[int, int] | 
                     extra.append(rgb)
                 count += 1
         except av.error.FFmpegError as exc:
-            raise InvalidInput(f"the video could not be decoded: {exc}") from None
+            raise InvalidInput(f"the video could not be decoded ({_reason(exc)})") from None
     if out is None:
         raise InvalidInput("the video holds no frames")
     frames = np.concatenate([out, np.stack(extra)]) if extra else out[:count]

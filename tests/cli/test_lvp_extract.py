@@ -88,3 +88,4 @@ def test_a_file_that_is_no_video_exits_2(tmp_path: Path) -> None:
     text.write_text("not a video")
     result = lvp_extract(str(text))
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.strip().endswith("not a readable video (Invalid data found when processing input)")
