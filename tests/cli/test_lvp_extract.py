@@ -60,6 +60,8 @@ def test_a_hard_video_is_extracted(video: HardVideo, tmp_path: Path) -> None:
     assert doc.quality is not None and doc.quality.measured_fraction >= 0.9 * (1 - len(video.away) / doc.frame_count)
     assert not any(f.measured for f in doc.frames if f.index in video.away)
     assert "measured" in result.stderr
+    # Only the mirrored video, a left hand asked for as the right one, is said to look like the other hand.
+    assert ("if the video shows a left hand, run again with --hand left" in result.stderr) == (video.name == "mirrored")
 
 
 def test_a_video_without_a_hand_exits_1(tmp_path: Path) -> None:
