@@ -16,7 +16,7 @@ from pydantic import ValidationError
 from shared.errors import InvalidInput, LVPError, StageFailed
 from shared.files import write_output
 from shared.schemas.common import Intrinsics
-from shared.schemas.trajectory import HandTrajectory
+from shared.schemas.trajectory import OTHER_HAND_SCORE, HandTrajectory
 from shared.settings import get_settings
 
 
@@ -50,13 +50,6 @@ def _read(path: Path, what: str) -> bytes:
         raise InvalidInput(f"cannot read the {what} {path}: {exc.strerror}") from None
 
 
-OTHER_HAND_SCORE = 0.3
-"""Mean handedness score of the detected frames for the requested side below which the summary says that the video
-may show the other hand. The extraction follows the hand the user asked for whatever MediaPipe's label says (2D
-keypoints cannot tell a hand from its mirror image, and MediaPipe mislabels hands it was not trained on at scores of
-0.5-0.7), so a left hand asked for as the right one is extracted as a right hand seen from its other side."""
-
-
 def summary(doc: HandTrajectory) -> str:
     q, r = doc.quality, doc.retargeting
     assert q is not None and r is not None and doc.camera_motion is not None
@@ -68,11 +61,10 @@ def summary(doc: HandTrajectory) -> str:
         f"{'used' if doc.depth_used else 'not used'}, camera motion {doc.camera_motion.score:.2f}"
         f"{' (flagged)' if doc.camera_motion.flagged else ''}, grasp events {events}"
     )
-    scores = [f.confidence for f in doc.frames if f.detected]
-    if scores and sum(scores) / len(scores) < OTHER_HAND_SCORE:
+    if q.handedness_score is not None and q.handedness_score < OTHER_HAND_SCORE:
         other = "left" if doc.hand == "right" else "right"
         line += (
-            f"\nlvp extract: MediaPipe took this hand for a {other} hand (mean score {sum(scores) / len(scores):.2f} "
+            f"\nlvp extract: MediaPipe took this hand for a {other} hand (mean score {q.handedness_score:.2f} "
             f"for {doc.hand}); if the video shows a {other} hand, run again with --hand {other}"
         )
     return line

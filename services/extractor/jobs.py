@@ -47,7 +47,9 @@ def _extract(ctx: JobContext, extractor: Extractor) -> None:
     ctx.state = ctx.state.model_copy(
         update={
             "quality": ExtractionQuality(
-                detection_rate=doc.quality.detection_rate, measured_fraction=doc.quality.measured_fraction
+                detection_rate=doc.quality.detection_rate,
+                measured_fraction=doc.quality.measured_fraction,
+                handedness_score=doc.quality.handedness_score,
             )
         }
     )

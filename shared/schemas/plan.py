@@ -199,6 +199,9 @@ class ExtractionQuality(Contract):
 
     detection_rate: float = Field(ge=0, le=1, description="Share of frames in which the hand was found.")
     measured_fraction: float = Field(ge=0, le=1, description="Share of frames the hand model explained.")
+    handedness_score: float | None = Field(
+        None, ge=0, le=1, description="MediaPipe's score for the requested hand (see the trajectory's quality)."
+    )
 
 
 class JobState(Contract):

@@ -117,6 +117,13 @@ class CameraMotion(Contract):
     )
 
 
+OTHER_HAND_SCORE = 0.3
+"""Mean handedness score (Quality.handedness_score) below which a video likely shows the other hand than the one
+asked for. The extraction follows the requested hand whatever MediaPipe's label says: 2D keypoints cannot tell a
+hand from its mirror image, and MediaPipe mislabels hands it was not trained on at scores of 0.5-0.7. So a left hand
+asked for as the right one is extracted as a right hand seen from its other side (it scores about 0.05)."""
+
+
 class Quality(Contract):
     detection_rate: Finite = Field(ge=0, le=1)
     longest_gap: int = Field(ge=0, description="Longest run of frames without a detection.")
@@ -143,6 +150,14 @@ class Quality(Contract):
         ge=0,
         description="With a depth map: RMS difference between it "
         "and the fitted hand's surface over the hand's pixels (inliers), meters.",
+    )
+    handedness_score: Finite | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="MediaPipe's handedness score for the requested hand, mean over the detected frames. Below "
+        f"{OTHER_HAND_SCORE} the video likely shows the other hand, extracted as this one seen from its other side: "
+        "ask again with the other `hand`.",
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from cli.stack import Stack
+from shared.schemas.trajectory import OTHER_HAND_SCORE
 from tests.conftest import API_KEY
 from tests.extractor.hard_videos import INTRINSICS, HardVideo, hard_videos
 from tests.test_plans_e2e import wait
@@ -41,3 +42,6 @@ def test_a_hard_video_is_extracted_with_every_visible_frame_measured(client: htt
     quality = done["extraction"]["quality"]
     assert quality["measured_fraction"] == pytest.approx(trajectory["quality"]["measured_fraction"])
     assert quality["measured_fraction"] == pytest.approx(measured.mean())
+    # Only the mirrored video, a left hand asked for as the right one, scores as the other hand.
+    assert quality["handedness_score"] == pytest.approx(trajectory["quality"]["handedness_score"])
+    assert (quality["handedness_score"] < OTHER_HAND_SCORE) == (video.name == "mirrored")
