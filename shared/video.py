@@ -123,12 +123,14 @@ def working_size(width: int, height: int, frames: int, budget_bytes: int = FRAME
     return size
 
 
-def decode_frames(data: bytes, last: int | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+def decode_frames(
+    data: bytes, last: int | None = None, size: tuple[int, int] | None = None, info: VideoInfo | None = None
+) -> np.ndarray:
     """All frames (or only the last `last`) as RGB uint8 (T, H, W, 3), upright as displayed (VideoInfo.quarter_turns),
     at `size` (width, height) when given, else at the first frame's; a frame of another size is resized to it by
-    area averaging. The frames are decoded into one array sized by a count of the video's packets, so a long video
-    takes its decoded size in memory once, not twice."""
-    info = probe(data)
+    area averaging. The frames are decoded into one array sized by a count of the video's packets (`info`, the
+    video's probe where the caller has it), so a long video takes its decoded size in memory once, not twice."""
+    info = info or probe(data)
     counted, turns = info.frames, info.quarter_turns
     out: np.ndarray | None = None
     extra: list[np.ndarray] = []  # frames beyond the packets' count, should a container hide any

@@ -218,7 +218,8 @@ class Extractor:
             info = probe(data)
             rate: float | None = fps or info.fps
             size = (info.width, info.height)
-            frames = decode_frames(data, size=working_size(*size, info.frames, self.config.frame_budget_bytes))
+            reduced = working_size(*size, info.frames, self.config.frame_budget_bytes)
+            frames = decode_frames(data, size=reduced, info=info)
         else:
             frames, rate = np.asarray(video), fps
             if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:

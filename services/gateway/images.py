@@ -88,8 +88,8 @@ def _rgb(image: Image.Image) -> Image.Image:
     """The image in 8-bit RGB. A 16-bit greyscale PNG (Pillow's modes I;16 and I) is scaled from its 16-bit range:
     Pillow's own conversion clips it at 255, which leaves nearly every pixel white."""
     if image.mode.startswith("I"):
-        grey = np.asarray(image, dtype=np.float64) / 257.0
-        image = Image.fromarray(np.clip(np.round(grey), 0, 255).astype(np.uint8), "L")
+        grey = (np.clip(np.asarray(image, dtype=np.int32), 0, 65535) + 128) // 257  # 65535 / 255 = 257, rounded
+        image = Image.fromarray(grey.astype(np.uint8), "L")
     return image.convert("RGB")
 
 
