@@ -14,10 +14,10 @@ hand's speed:
   a close, or minus, for an open, half a closing's duration.
 
 The gripper width follows the aperture less the pad gap, 0 while closed (the gripper closes on the object under
-force control), within 0..MAX_WIDTH. The grasp frame at each close event sits at the pinch point (midpoint of the
-thumb and index tips) with the closing axis y from thumb to index and the approach axis z along the palm normal
-into the palm, made orthogonal to y; x = y cross z. Precomputed grasp candidates (e.g. GraspNet poses consistent
-with the scene geometry) can replace the heuristic frame through GraspCandidateSource.
+force control), within 0..MAX_GRIPPER_WIDTH_M. The grasp frame at each close event sits at the pinch point (midpoint
+of the thumb and index tips) with the closing axis y from thumb to index and the approach axis z along the palm
+normal into the palm, made orthogonal to y; x = y cross z. Precomputed grasp candidates (e.g. GraspNet poses
+consistent with the scene geometry) can replace the heuristic frame through GraspCandidateSource.
 """
 
 from collections.abc import Sequence
@@ -30,9 +30,8 @@ from scipy.spatial.transform import Rotation
 
 from shared.geometry import INDEX_TIP, THUMB_TIP
 from shared.schemas.common import HandSide
+from shared.schemas.trajectory import MAX_GRIPPER_WIDTH_M
 
-MAX_WIDTH = 0.08
-"""Franka Hand stroke, meters."""
 PAD_GAP = 0.02
 """Thumb-tip to index-tip keypoint distance when the finger pads touch (each keypoint sits about 1 cm inside its
 pad), meters: the aperture at which the jaws would touch."""
@@ -91,7 +90,7 @@ class GraspCandidateSource(Protocol):
 @dataclass(frozen=True)
 class GripperResult:
     width: np.ndarray
-    """(T,) meters, 0..MAX_WIDTH."""
+    """(T,) meters, 0..MAX_GRIPPER_WIDTH_M."""
     closed: np.ndarray
     """(T,) bool, the gripper is commanded closed."""
     events: list[tuple[int, Literal["close", "open"]]]
@@ -113,7 +112,7 @@ def retarget_gripper(
     (T,) (m/s), the thumb-index aperture over the palm size (T,) and the palm size (m), for a video at `fps`;
     `measured` (T,) marks the frames that were measured rather than filled in (all when None)."""
     closed, events = grasp_events(aperture_ratio, wrist_speed, fps, measured)
-    width = np.where(closed, 0.0, np.clip(aperture_ratio * palm_size - PAD_GAP, 0.0, MAX_WIDTH))
+    width = np.where(closed, 0.0, np.clip(aperture_ratio * palm_size - PAD_GAP, 0.0, MAX_GRIPPER_WIDTH_M))
     grasps = []
     for frame, kind in events:
         if kind == "close":

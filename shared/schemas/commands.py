@@ -5,13 +5,11 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from shared.schemas.common import Calibration, Contract, Finite, Quat, Vec3
+from shared.schemas.common import Calibration, Contract, Finite, Fraction, NonNegative, Quat, TableHeight, Vec3
 from shared.schemas.trajectory import HandTrajectory
 
 ArmRobot = Literal["franka_panda", "g1_inspire"]
 """The robots the executor drives: `shared.schemas.common.Robot` less "none"."""
-
-Fraction = Annotated[Finite, Field(ge=0, le=1)]
 
 
 class ExecutionOptions(Contract):
@@ -25,7 +23,7 @@ class ExecutionOptions(Contract):
         None, description="The robot's current joint positions (rad), in the robot's joint_names order."
     )
     min_reached_fraction: Fraction = Field(0.9, description="Below this fraction of reached waypoints the plan fails.")
-    table_height: Finite | None = Field(
+    table_height: TableHeight | None = Field(
         None, description="Height (m) of the table plane in the robot frame R (z up); null: the robot profile's."
     )
 
@@ -68,7 +66,7 @@ class GripperCommands(Contract):
 
     kind: Literal["parallel_gripper"] = "parallel_gripper"
     source: CommandSource
-    width: list[Annotated[Finite, Field(ge=0)]] = Field(description="Per point, meters, 0 (closed) .. max_width.")
+    width: list[NonNegative] = Field(description="Per point, meters, 0 (closed) .. max_width.")
     max_width: Finite = Field(gt=0, description="Fully open width, meters.")
 
 

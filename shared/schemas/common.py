@@ -9,7 +9,7 @@ Robot = Literal["franka_panda", "g1_inspire", "none"]
 HandSide = Literal["right", "left"]
 
 
-def _finite(value: float) -> float:
+def finite(value: float) -> float:
     if not math.isfinite(value):
         raise ValueError(f"must be a finite number, got {value}")
     return value
@@ -22,12 +22,37 @@ def not_bool(value: object) -> object:
     return value
 
 
-Finite = Annotated[float, BeforeValidator(not_bool), AfterValidator(_finite)]
+Finite = Annotated[float, BeforeValidator(not_bool), AfterValidator(finite)]
+# A bounded number's bounds stand before the validators: after them, pydantic writes them into the JSON schema of a
+# list's items as "ge"/"le", keywords JSON Schema does not have, where it should write minimum/maximum.
+Fraction = Annotated[float, Field(ge=0, le=1), BeforeValidator(not_bool), AfterValidator(finite)]
+NonNegative = Annotated[float, Field(ge=0), BeforeValidator(not_bool), AfterValidator(finite)]
+Positive = Annotated[float, Field(gt=0), BeforeValidator(not_bool), AfterValidator(finite)]
 Integer = Annotated[int, BeforeValidator(not_bool)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[Finite], Field(min_length=4, max_length=4, description="w, x, y, z; unit norm")]
 Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
 Mat4 = Annotated[list[Annotated[list[Finite], Field(min_length=4, max_length=4)]], Field(min_length=4, max_length=4)]
+
+TABLE_HEIGHT_LIMIT_M = 2.0
+"""A table plane farther than this from the robot frame's origin is out of every robot's reach: such a value is a
+mistake (millimetres, say, where meters go), and a table above the arm would leave it unchecked."""
+
+
+def _table_height(value: float) -> float:
+    if abs(value) > TABLE_HEIGHT_LIMIT_M:
+        raise ValueError(
+            f"must be within {TABLE_HEIGHT_LIMIT_M:g} m of the robot frame's origin (meters, not millimetres), "
+            f"got {value:g}"
+        )
+    return value
+
+
+TableHeight = Annotated[
+    Finite,
+    AfterValidator(_table_height),
+    Field(json_schema_extra={"minimum": -TABLE_HEIGHT_LIMIT_M, "maximum": TABLE_HEIGHT_LIMIT_M}),
+]
 
 
 class Contract(BaseModel):

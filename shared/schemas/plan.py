@@ -17,6 +17,7 @@ from shared.schemas.common import (
     Intrinsics,
     Problem,
     Robot,
+    TableHeight,
     not_bool,
 )
 from shared.schemas.stage import CandidateScore
@@ -108,7 +109,7 @@ class PlanOptions(Contract):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the uploaded image, pixels.")
     calibration: Calibration | None = Field(None, description="Camera-to-robot transform; default: robot profile's.")
     hand: HandSide = Field("right", description="Which hand the extractor tracks.")
-    table_height: Finite | None = Field(
+    table_height: TableHeight | None = Field(
         None,
         description="Height (m) of the table plane in the robot frame R (z up) that the commands are checked "
         "against; null: the robot profile's.",
@@ -145,7 +146,7 @@ class ExtractionForm(WebhookFields):
     intrinsics: Intrinsics | None = Field(None, description="Pinhole intrinsics of the video's frames, pixels.")
     calibration: Calibration | None = None
     hand: HandSide = "right"
-    table_height: Finite | None = None
+    table_height: TableHeight | None = None
 
 
 class PlanRequest(PlanOptions, WebhookFields):

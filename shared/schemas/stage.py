@@ -5,10 +5,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
-from shared.schemas.common import Contract, Finite, Intrinsics, Quat, Vec3
+from shared.schemas.common import Contract, Finite, Fraction, Intrinsics, Quat, Vec3
 
 Keypoints3 = Annotated[list[Vec3], Field(min_length=21, max_length=21)]
-Fraction = Annotated[Finite, Field(ge=0, le=1)]
 
 
 class CandidateScore(Contract):
@@ -88,8 +87,8 @@ class TruthFrame(Contract):
         "Identity for a still camera.",
     )
     aperture: Finite = Field(description="Thumb-tip to index-tip distance, meters.")
-    closure: Finite | None = Field(
-        None, ge=0, le=1, description="Finger closure of the rendered hand: 0 open .. 1 closed on the object."
+    closure: Fraction | None = Field(
+        None, description="Finger closure of the rendered hand: 0 open .. 1 closed on the object."
     )
 
 

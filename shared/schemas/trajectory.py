@@ -4,9 +4,22 @@ with the hand retargeted to the Inspire dexterous hand and to a parallel gripper
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, BeforeValidator, Field, model_validator
 
-from shared.schemas.common import Contract, Finite, HandSide, Intrinsics, Mat4, Quat, Vec3
+from shared.schemas.common import (
+    Contract,
+    Finite,
+    Fraction,
+    HandSide,
+    Intrinsics,
+    Mat4,
+    NonNegative,
+    Positive,
+    Quat,
+    Vec3,
+    finite,
+    not_bool,
+)
 
 Keypoints2 = Annotated[
     list[Annotated[list[Finite], Field(min_length=2, max_length=2)]], Field(min_length=21, max_length=21)
@@ -35,7 +48,22 @@ class WristPose(Contract):
         column = [row[3] for row in self.matrix[:3]]
         if max(abs(a - b) for a, b in zip(column, self.position)) > 1e-4:
             raise ValueError(f"matrix translation {column} does not match position {self.position}")
+        rotation = _rotation_of(self.quaternion_wxyz)
+        off = max(abs(self.matrix[i][j] - rotation[i][j]) for i in range(3) for j in range(3))
+        if off > 1e-3:
+            raise ValueError(f"matrix rotation does not match quaternion_wxyz (entries up to {off:.4f} apart)")
         return self
+
+
+def _rotation_of(q: list[float]) -> list[list[float]]:
+    """The rotation matrix of a quaternion (w, x, y, z), normalised."""
+    norm = math.sqrt(sum(c * c for c in q))
+    w, x, y, z = (c / norm for c in q)
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
 
 
 class TrajectoryFrame(Contract):
@@ -62,15 +90,20 @@ class TrajectoryFrame(Contract):
         return data
 
 
+MAX_GRIPPER_WIDTH_M = 0.08
+"""The retargeted gripper's fully open width (a Franka Hand's stroke); robots map it onto their own."""
+GripperWidth = Annotated[float, Field(ge=0, le=MAX_GRIPPER_WIDTH_M), BeforeValidator(not_bool), AfterValidator(finite)]
+
+
 class GraspEvent(Contract):
-    frame: int
+    frame: int = Field(ge=0)
     kind: Literal["close", "open"]
 
 
 class GraspFrame(Contract):
     """Grasp pose at the pinch point in C0: approach axis from the palm normal, closing axis thumb to index."""
 
-    frame: int
+    frame: int = Field(ge=0)
     position: Vec3
     quaternion_wxyz: Quat
 
@@ -80,7 +113,7 @@ class DexterousRetarget(Contract):
     joint_names: list[str] = Field(description="12 joints, distal joints mimic their proximal ones.")
     joint_angles: list[list[Finite]] = Field(description="Per frame, radians, in joint_names order.")
     motor_names: list[str] = Field(description="pinky, ring, middle, index, thumb_bend, thumb_rotation.")
-    motor_commands: list[list[Finite]] = Field(description="Per frame, 6 values in [0, 1]: 1 open, 0 closed.")
+    motor_commands: list[list[Fraction]] = Field(description="Per frame, 6 values in [0, 1]: 1 open, 0 closed.")
     fingertip_direction_error_deg: Finite | None = None
 
     @model_validator(mode="after")
@@ -93,7 +126,7 @@ class DexterousRetarget(Contract):
 
 
 class GripperRetarget(Contract):
-    width: list[Finite] = Field(description="Per frame, meters, 0..0.08.")
+    width: list[GripperWidth] = Field(description=f"Per frame, meters, 0..{MAX_GRIPPER_WIDTH_M}.")
     events: list[GraspEvent]
     grasp_frames: list[GraspFrame]
 
@@ -135,26 +168,22 @@ class Quality(Contract):
         description="Share of the frames the hand model explained "
         "(`measured`); the others are filled in by temporal completion.",
     )
-    reprojection_px: Finite | None = Field(
-        None, ge=0, description="Median RMS reprojection residual of the hand model over the measured frames, pixels."
+    reprojection_px: NonNegative | None = Field(
+        None, description="Median RMS reprojection residual of the hand model over the measured frames, pixels."
     )
-    hand_length_m: Finite | None = Field(
+    hand_length_m: Positive | None = Field(
         None,
-        gt=0,
         description="Hand length (wrist to middle fingertip) the "
         "video was lifted with, meters: the population prior, or fitted to the "
         "depth map.",
     )
-    depth_residual_m: Finite | None = Field(
+    depth_residual_m: NonNegative | None = Field(
         None,
-        ge=0,
         description="With a depth map: RMS difference between it "
         "and the fitted hand's surface over the hand's pixels (inliers), meters.",
     )
-    handedness_score: Finite | None = Field(
+    handedness_score: Fraction | None = Field(
         None,
-        ge=0,
-        le=1,
         description="MediaPipe's handedness score for the requested hand, mean over the detected frames. Below "
         f"{OTHER_HAND_SCORE} the video likely shows the other hand, extracted as this one seen from its other side: "
         "ask again with the other `hand`.",
@@ -187,6 +216,9 @@ class HandTrajectory(Contract):
     def _frames_consistent(self) -> "HandTrajectory":
         if len(self.frames) != self.frame_count:
             raise ValueError(f"frame_count is {self.frame_count} but {len(self.frames)} frames are given")
+        for i, frame in enumerate(self.frames):
+            if frame.index != i:
+                raise ValueError(f"frames[{i}].index is {frame.index}: frames must be given in order, indexed 0..n-1")
         times = [f.t for f in self.frames]
         if any(b <= a for a, b in zip(times, times[1:])):
             raise ValueError("frame times must be strictly increasing")
@@ -204,4 +236,22 @@ class HandTrajectory(Contract):
         for field, count in per_frame.items():
             if count != self.frame_count:
                 raise ValueError(f"{field} has {count} entries for {self.frame_count} frames")
+        gripper = self.retargeting.gripper
+        for field, frames in (
+            ("retargeting.gripper.events", [e.frame for e in gripper.events]),
+            ("retargeting.gripper.grasp_frames", [g.frame for g in gripper.grasp_frames]),
+        ):
+            beyond = [f for f in frames if f >= self.frame_count]
+            if beyond:
+                raise ValueError(f"{field} names frame {beyond[0]}, past the last one ({self.frame_count - 1})")
+        return self
+
+    @model_validator(mode="after")
+    def _camera_motion_per_frame(self) -> "HandTrajectory":
+        if self.camera_motion is None:
+            return self
+        for field in ("rotations_wxyz", "translation_directions"):
+            count = len(getattr(self.camera_motion, field))
+            if count != self.frame_count:
+                raise ValueError(f"camera_motion.{field} has {count} entries for {self.frame_count} frames")
         return self

@@ -34,12 +34,12 @@ def _with_retargeting(
     return HandTrajectory.model_validate(document)
 
 
-def test_gripper_width_is_interpolated_and_clipped() -> None:
-    trajectory = _with_retargeting(_trajectory(), [0.08, 0.06, 0.0, -0.01, 0.1], [[1.0] * 6] * 5)
-    t = np.array([np.nan, 0.0, 1 / 32, 2 / 16, 3 / 16, 4 / 16])
+def test_gripper_width_is_interpolated() -> None:
+    trajectory = _with_retargeting(_trajectory(), [0.08, 0.06, 0.0, 0.02, 0.08], [[1.0] * 6] * 5)
+    t = np.array([np.nan, 0.0, 1 / 32, 2 / 16, 5 / 32, 4 / 16])
     commands = end_effector_commands(PROFILES["franka_panda"], trajectory, t)
     assert commands.kind == "parallel_gripper" and commands.source == "retargeting"
-    assert commands.width == pytest.approx([0.08, 0.08, 0.07, 0.0, 0.0, 0.08])
+    assert commands.width == pytest.approx([0.08, 0.08, 0.07, 0.0, 0.01, 0.08])
 
 
 def test_without_retargeting_the_gripper_and_hand_stay_open() -> None:

@@ -8,7 +8,6 @@ from scipy.spatial.transform import Rotation
 
 from services.extractor.retarget_gripper import (
     CANDIDATE_GATE_M,
-    MAX_WIDTH,
     GraspCandidate,
     grasp_events,
     pinch_pose,
@@ -16,6 +15,7 @@ from services.extractor.retarget_gripper import (
 )
 from services.planner.backends.stub.hand_model import pose_hand
 from services.planner.backends.stub.track import min_jerk
+from shared.schemas.trajectory import MAX_GRIPPER_WIDTH_M
 
 FPS = 16.0
 
@@ -94,7 +94,7 @@ def test_width_is_zero_while_closed_and_within_the_stroke() -> None:
     palm = np.stack([np.eye(3)] * 49)
     result = retarget_gripper(keypoints, palm, np.zeros(49), ratio, 0.085, "right", FPS)
     assert np.all(result.width[result.closed] == 0.0)
-    assert np.all((result.width >= 0.0) & (result.width <= MAX_WIDTH))
+    assert np.all((result.width >= 0.0) & (result.width <= MAX_GRIPPER_WIDTH_M))
     assert result.width[0] > 0.05 and len(result.grasps) == 1
 
 

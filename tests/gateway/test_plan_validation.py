@@ -51,6 +51,7 @@ BAD_REQUESTS = {
     "seed not a number": lambda: (image(), TEXT + [("seed", "abc")]),
     "unknown field": lambda: (image(), TEXT + [("colour", "blue")]),
     "robot given twice": lambda: (image(), TEXT + [("robot", "none"), ("robot", "g1_inspire")]),
+    "table height in millimetres": lambda: (image(), TEXT + [("table_height", "750")]),
 }
 
 
@@ -82,6 +83,7 @@ def test_bad_multipart_request_is_a_4xx_problem(api: httpx.Client, redis: Redis,
         ("GIF", 415),
         ("1001-character instruction", 422),
         ("9 stages", 422),
+        ("table height in millimetres", 422),
     ],
 )
 def test_status_codes(api: httpx.Client, case: str, status: int) -> None:

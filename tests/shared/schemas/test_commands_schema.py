@@ -66,9 +66,20 @@ def test_matrix_inconsistent_with_position(trajectory: dict) -> None:
     _rejects(_request(trajectory), "does not match position")
 
 
-def test_retargeting_must_have_one_entry_per_frame(trajectory: dict) -> None:
-    n = len(trajectory["frames"])
-    trajectory["retargeting"] = {
+def test_matrix_rotation_inconsistent_with_quaternion(trajectory: dict) -> None:
+    # The executor follows the quaternion: a matrix that says otherwise is a broken document, not a choice.
+    trajectory["frames"][1]["wrist"]["quaternion_wxyz"] = [1.0, 0.0, 0.0, 0.0]
+    _rejects(_request(trajectory), "matrix rotation does not match quaternion_wxyz")
+
+
+def test_frames_in_order_by_index(trajectory: dict) -> None:
+    for frame in trajectory["frames"]:
+        frame["index"] = 0
+    _rejects(_request(trajectory), r"frames\[1\].index is 0")
+
+
+def _retargeting(n: int) -> dict:
+    return {
         "dexterous": {
             "hand": "inspire_right",
             "joint_names": ["a"],
@@ -76,8 +87,53 @@ def test_retargeting_must_have_one_entry_per_frame(trajectory: dict) -> None:
             "motor_names": ["m"],
             "motor_commands": [[1.0]] * n,
         },
-        "gripper": {"width": [0.08] * (n - 1), "events": [], "grasp_frames": []},
+        "gripper": {"width": [0.08] * n, "events": [], "grasp_frames": []},
     }
+
+
+@pytest.mark.parametrize(
+    ("part", "key", "value", "match"),
+    [
+        ("gripper", "width", [0.08, 0.08, 5.0, 0.08], "less than or equal to 0.08"),
+        ("gripper", "width", [0.08, -0.01, 0.08, 0.08], "greater than or equal to 0"),
+        ("dexterous", "motor_commands", [[1.0], [7.0], [1.0], [1.0]], "less than or equal to 1"),
+        ("gripper", "events", [{"frame": 4, "kind": "close"}], "events names frame 4, past the last one"),
+        ("gripper", "events", [{"frame": -1, "kind": "close"}], "greater than or equal to 0"),
+        (
+            "gripper",
+            "grasp_frames",
+            [{"frame": 9, "position": [0.0, 0.0, 0.5], "quaternion_wxyz": [1.0, 0.0, 0.0, 0.0]}],
+            "grasp_frames names frame 9",
+        ),
+    ],
+)
+def test_retargeting_values_within_their_ranges(
+    trajectory: dict, part: str, key: str, value: object, match: str
+) -> None:
+    trajectory["retargeting"] = _retargeting(len(trajectory["frames"]))
+    ExecutionRequest.model_validate(_request(trajectory))
+    trajectory["retargeting"][part][key] = value
+    _rejects(_request(trajectory), match)
+
+
+def test_camera_motion_must_have_one_entry_per_frame(trajectory: dict) -> None:
+    n = len(trajectory["frames"])
+    trajectory["camera_motion"] = {
+        "score": 0.0,
+        "threshold": 1.0,
+        "flagged": False,
+        "rotations_wxyz": [[1.0, 0.0, 0.0, 0.0]] * n,
+        "translation_directions": [[0.0, 0.0, 0.0]] * n,
+    }
+    ExecutionRequest.model_validate(_request(trajectory))
+    trajectory["camera_motion"]["rotations_wxyz"] = trajectory["camera_motion"]["rotations_wxyz"][:2]
+    _rejects(_request(trajectory), "camera_motion.rotations_wxyz has 2 entries for 4 frames")
+
+
+def test_retargeting_must_have_one_entry_per_frame(trajectory: dict) -> None:
+    n = len(trajectory["frames"])
+    trajectory["retargeting"] = _retargeting(n)
+    trajectory["retargeting"]["gripper"]["width"] = [0.08] * (n - 1)
     _rejects(_request(trajectory), "gripper.width has 3 entries for 4 frames")
     trajectory["retargeting"]["gripper"]["width"] = [0.08] * n
     trajectory["retargeting"]["dexterous"]["motor_commands"][2] = [1.0, 1.0]
@@ -88,6 +144,9 @@ def test_request_fields(trajectory: dict) -> None:
     _rejects({**_request(trajectory), "robot": "none"}, "robot")
     _rejects({**_request(trajectory), "speed": 2}, "Extra inputs")
     _rejects(_request(trajectory, min_reached_fraction=1.5), "min_reached_fraction")
+    # 750 (millimetres) would put the table above the arm, where no point can touch it.
+    _rejects(_request(trajectory, table_height=750), "within 2 m of the robot frame's origin")
+    assert ExecutionRequest.model_validate(_request(trajectory, table_height=-0.75)).table_height == -0.75
 
 
 def test_robot_commands_rejects_inconsistent_documents() -> None:
