@@ -247,7 +247,7 @@ def _attempt(
     worker: WorkerContext[object], ctx: JobContext, core: Callable[[JobContext], None], backend: str | None
 ) -> str:
     """One attempt; returns how it ended. Superseded passes through: a stale attempt writes no ending."""
-    instance = f"/v1/plans/{ctx.plan_id}"
+    instance = ctx.spec.path
     try:
         if not (ctx.inputs_ready() and ctx.start(backend)):
             return "skipped"
@@ -321,7 +321,7 @@ def on_job_failure(worker: WorkerContext[object], job: Job) -> None:
         type="/problems/worker-lost",
         title="Worker lost",
         status=500,
-        instance=f"/v1/plans/{plan_id}",
+        instance=record.spec.path,
         detail=f"{job_name} was abandoned by its worker {state.attempts} time(s)",
     )
     store = worker.store

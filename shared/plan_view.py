@@ -80,7 +80,7 @@ def plan_view(record: PlanRecord) -> Plan:
     done = sum(j.weight * (1.0 if jobs[j.name].status == "succeeded" else jobs[j.name].progress) for j in spec.jobs)
     end = record.updated_at
     current = next((s.stage for s in stages if s.status in ("running", "queued")), None)
-    root = f"/v1/{'plans' if spec.kind == 'plan' else 'extractions'}/{spec.id}"
+    root = spec.path
     links = {"self": root}
     if record.status not in TERMINAL:
         links["cancel"] = f"{root}/cancel"

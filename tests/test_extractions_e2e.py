@@ -79,6 +79,7 @@ def test_a_video_without_a_hand_fails_with_a_problem_detail(client: httpx.Client
     assert done["status"] == "failed" and done["extraction"]["status"] == "failed"
     error = done["error"]
     assert error["type"] == "/problems/stage-failed" and "no right hand was found" in error["detail"], error
+    assert error["instance"] == f"/v1/extractions/{done['id']}"
     assert "Traceback" not in json.dumps(done)
     assert client.get(f"/v1/extractions/{done['id']}/trajectory").status_code == 404
 

@@ -74,7 +74,6 @@ async def accept(
 
 
 def _accepted(response: Response, record: PlanRecord) -> Plan:
-    kind = "plans" if record.spec.kind == "plan" else "extractions"
-    response.headers["Location"] = f"/v1/{kind}/{record.spec.id}"
+    response.headers["Location"] = record.spec.path
     response.headers["Retry-After"] = POLL_AFTER_S
     return plan_view(record)

@@ -194,6 +194,11 @@ class PlanSpec(Contract):
     request_id: str | None = Field(None, description="X-Request-ID of the request that created it; its jobs log it.")
     webhook: Webhook | None = None
 
+    @property
+    def path(self) -> str:
+        """The resource's URL path: /v1/plans/{id} or /v1/extractions/{id}."""
+        return f"/v1/{'plans' if self.kind == 'plan' else 'extractions'}/{self.id}"
+
 
 class ExtractionQuality(Contract):
     """What an extraction measured, copied from its trajectory's quality for the status document."""
