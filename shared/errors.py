@@ -1,6 +1,7 @@
 """The project's error hierarchy. Each error carries the HTTP status and title of its problem detail;
 the gateway maps every one of them to application/problem+json in one handler."""
 
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 
@@ -17,6 +18,22 @@ class LVPError(Exception):
 
 class InvalidInput(LVPError):
     status, title, slug = 422, "Invalid input", "invalid-input"
+
+
+class FieldErrors(InvalidInput):
+    """A validation failure with one entry per offending field ({"field", "message"}); the detail names the first
+    (and how many more there are), so one line says what to fix."""
+
+    def __init__(self, errors: list[dict[str, Any]]) -> None:
+        first = errors[0]
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        super().__init__(f"{first['field']}: {first['message']}{more}", errors=errors)
+
+    @classmethod
+    def of(cls, errors: Iterable[Mapping[str, Any]], root: str = "body") -> "FieldErrors":
+        """From pydantic's errors (ValidationError.errors()): each field its dotted location, `root` for the
+        document itself."""
+        return cls([{"field": ".".join(str(p) for p in e["loc"]) or root, "message": e["msg"]} for e in errors])
 
 
 class BadRequest(LVPError):

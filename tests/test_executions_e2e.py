@@ -41,20 +41,27 @@ def test_execution_answers_commands_synchronously(client: httpx.Client) -> None:
 
 
 @pytest.mark.parametrize(
-    "mutate,status",
+    "mutate,status,detail",
     [
-        (lambda body: body.update(robot="r2d2"), 422),
-        (lambda body: body["trajectory"]["frames"][3]["wrist"].update(quaternion_wxyz=[1, 1, 0, 0]), 422),
-        (lambda body: body["trajectory"]["frames"][4].update(t=0.0), 422),
-        (lambda body: body["trajectory"].update(schema="lvp.something_else/v1"), 422),
-        (lambda body: body.update(calibration={"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}), 422),
-        (lambda body: body.update(initial_q=[0.0, 0.1]), 422),
+        (lambda body: body.update(robot="r2d2"), 422, "body.robot: "),
+        (
+            lambda body: body["trajectory"]["frames"][3]["wrist"].update(quaternion_wxyz=[1, 1, 0, 0]),
+            422,
+            "body.trajectory.frames.3.wrist: Value error, quaternion_wxyz must have unit norm",
+        ),
+        (lambda body: body["trajectory"]["frames"][4].update(t=0.0), 422, "strictly increasing"),
+        (lambda body: body["trajectory"].update(schema="lvp.something_else/v1"), 422, "body.trajectory.schema: "),
+        (lambda body: body["trajectory"].update(fps=0), 422, "body.trajectory.fps: Input should be greater than 0"),
+        (lambda body: body.update(table_height=750), 422, "body.table_height: Value error, must be within 2 m"),
+        (lambda body: body.update(calibration={"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}), 422, "rotation"),
+        (lambda body: body.update(initial_q=[0.0, 0.1]), 422, "initial_q"),
     ],
 )
-def test_bad_execution_requests_are_4xx_problems(client: httpx.Client, mutate, status: int) -> None:
+def test_bad_execution_requests_are_4xx_problems(client: httpx.Client, mutate, status: int, detail: str) -> None:
     trajectory, _ = reachable_trajectory("franka_panda")
     body = {"trajectory": trajectory, "robot": "franka_panda"}
     mutate(body)
     response = client.post("/v1/executions", json=body)
     assert response.status_code == status, response.text
     assert response.headers["content-type"].startswith("application/problem+json")
+    assert detail in response.json()["detail"], response.json()

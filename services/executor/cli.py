@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from shared.errors import LVPError
+from shared.errors import FieldErrors, InvalidInput, LVPError
 from shared.files import write_output
 from shared.schemas.commands import RobotCommands
 
@@ -38,6 +38,13 @@ def _floats(values: list[str]) -> list[float]:
     return [float(v) for item in values for v in item.replace(",", " ").split()]
 
 
+def _json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"{path} is not JSON ({exc})") from None
+
+
 def summary(commands: RobotCommands) -> str:
     return (
         f"{commands.status}: {len(commands.points)} points at {commands.control_hz:g} Hz over "
@@ -58,9 +65,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         request = ExecutionRequest.model_validate(
             {
-                "trajectory": json.loads(args.trajectory.read_text()),
+                "trajectory": _json(args.trajectory),
                 "robot": args.robot,
-                "calibration": json.loads(args.calibration.read_text()) if args.calibration else None,
+                "calibration": _json(args.calibration) if args.calibration else None,
                 "initial_q": _floats(args.initial_q) if args.initial_q else None,
                 "min_reached_fraction": args.min_reached_fraction,
                 "table_height": args.table_height,
@@ -71,8 +78,10 @@ def run(args: argparse.Namespace) -> int:
         write_output(exc.commands.model_dump_json(by_alias=True, indent=2), args.output)
         print(f"lvp execute: {summary(exc.commands)}\nlvp execute: {exc.detail}", file=sys.stderr)
         return 1
-    except (OSError, ValueError, ValidationError, LVPError) as exc:
-        # ValidationError is a ValueError; json errors too. Their messages name the field and the bad value.
+    except ValidationError as exc:
+        print(f"lvp execute: {FieldErrors.of(exc.errors(include_url=False), root='request').detail}", file=sys.stderr)
+        return 2
+    except (OSError, ValueError, LVPError) as exc:
         print(f"lvp execute: {getattr(exc, 'detail', None) or exc}", file=sys.stderr)
         return 2
     write_output(commands.model_dump_json(by_alias=True, indent=2), args.output)

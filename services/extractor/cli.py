@@ -58,8 +58,9 @@ def summary(doc: HandTrajectory) -> str:
         f"{doc.frame_count} frames at {doc.fps:g} fps, {doc.hand} hand detected in {q.detection_rate:.0%} "
         f"(longest gap {q.longest_gap}) and measured in {q.measured_fraction:.0%}, intrinsics "
         f"{doc.intrinsics_source}, depth "
-        f"{'used' if doc.depth_used else 'not used'}, camera motion {doc.camera_motion.score:.2f}"
-        f"{' (flagged)' if doc.camera_motion.flagged else ''}, grasp events {events}"
+        f"{'used' if doc.depth_used else 'not used'}, camera motion {doc.camera_motion.score:.2f} px of flow "
+        f"({'flagged: ' if doc.camera_motion.flagged else ''}threshold {doc.camera_motion.threshold:.2f}), "
+        f"grasp events {events}"
     )
     if q.handedness_score is not None and q.handedness_score < OTHER_HAND_SCORE:
         other = "left" if doc.hand == "right" else "right"

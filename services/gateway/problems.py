@@ -10,7 +10,7 @@ from redis.exceptions import TimeoutError as RedisTimeoutError
 from starlette.exceptions import HTTPException
 
 from services.gateway.body_limit import BodyTooLarge
-from shared.errors import LVPError, PayloadTooLarge
+from shared.errors import FieldErrors, InvalidInput, LVPError, PayloadTooLarge
 from shared.schemas.common import Problem
 
 log = logging.getLogger("lvp.gateway")
@@ -55,17 +55,7 @@ def _body_too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
 
 
 def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-    errors = [{"field": ".".join(str(p) for p in e["loc"]), "message": e["msg"]} for e in exc.errors()]
-    return problem_response(
-        Problem(
-            type="/problems/invalid-input",
-            title="Invalid input",
-            status=422,
-            detail=errors[0]["message"] if errors else "invalid request",
-            instance=request.url.path,
-            errors=errors,
-        )
-    )
+    return _lvp_error(request, FieldErrors.of(exc.errors()) if exc.errors() else InvalidInput("invalid request"))
 
 
 def _redis_down(request: Request, exc: Exception) -> JSONResponse:

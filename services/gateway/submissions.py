@@ -5,7 +5,7 @@ import binascii
 import json
 import re
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TypeVar
 
 import numpy as np
 from fastapi import Request
@@ -15,7 +15,7 @@ from starlette.datastructures import FormData, UploadFile
 from services.gateway.body_limit import BodyTooLarge
 from services.gateway.images import MAX_IMAGE_BYTES, check_size
 from services.gateway.videos import MAX_VIDEO_BYTES
-from shared.errors import BadRequest, InvalidInput, PayloadTooLarge, UnsupportedMedia
+from shared.errors import BadRequest, FieldErrors, PayloadTooLarge, UnsupportedMedia
 from shared.geometry import intrinsics_problem
 from shared.schemas.common import Intrinsics
 from shared.schemas.plan import WEBHOOK_FIELDS, ExtractionForm, PlanForm, PlanOptions, PlanRequest, Webhook
@@ -32,14 +32,6 @@ MAX_JSON_BYTES = MAX_IMAGE_BYTES * 4 // 3 + 1024 * 1024
 ROTATION_TOLERANCE = 1e-3
 """Largest |M^T M - I| (max entry) and |det M - 1| of a calibration rotation: the executor's
 (services/executor/alignment.py), checked here so that a plan is refused at once instead of failing at its end."""
-
-
-class FieldErrors(InvalidInput):
-    """A validation failure with one entry per offending field."""
-
-    def __init__(self, errors: list[dict[str, Any]]) -> None:
-        first = errors[0]
-        super().__init__(f"{first['field']}: {first['message']}", errors=errors)
 
 
 def check_intrinsics(intrinsics: Intrinsics, width: int, height: int, where: str = "") -> None:
@@ -67,15 +59,6 @@ class ExtractionSubmission:
     options: PlanOptions
     depth: bytes | None = None
     webhook: Webhook | None = None
-
-
-def field_errors(exc: ValidationError) -> FieldErrors:
-    return FieldErrors(
-        [
-            {"field": ".".join(str(p) for p in err["loc"]) or "body", "message": err["msg"]}
-            for err in exc.errors(include_url=False)
-        ]
-    )
 
 
 def _media_type(request: Request) -> str:
@@ -176,7 +159,7 @@ def _validate(model: type[M], fields: object) -> M:
     try:
         return model.model_validate(fields)
     except ValidationError as exc:
-        raise field_errors(exc) from None
+        raise FieldErrors.of(exc.errors(include_url=False)) from None
 
 
 def _checked(options: PlanOptions) -> PlanOptions:

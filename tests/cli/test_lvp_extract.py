@@ -40,6 +40,8 @@ def test_writes_the_trajectory_with_intrinsics_and_depth(stage_files: tuple[Path
     assert (doc.frame_count, doc.width, doc.height, doc.hand) == (49, 832, 480, "right")
     assert doc.intrinsics_source == "request" and doc.depth_used
     assert "49 frames" in result.stderr
+    assert doc.camera_motion is not None
+    assert f"camera motion {doc.camera_motion.score:.2f} px of flow (threshold 1.00)" in result.stderr
 
 
 def test_default_intrinsics_to_standard_output(stage_files: tuple[Path, Path, str]) -> None:

@@ -72,7 +72,12 @@ def test_invalid_input_exits_2(files: tuple[Path, Path], tmp_path: Path, capsys:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(document))
     assert main([str(bad), "--robot", "franka_panda", "-o", str(tmp_path / "c.json")]) == 2
-    assert "unit norm" in capsys.readouterr().err
+    # One line, naming the field (README: every error is one line on stderr).
+    err = capsys.readouterr().err
+    assert err.startswith("lvp execute: trajectory.frames.0.wrist: ") and "unit norm" in err and err.count("\n") == 1
+    bad.write_text("[")
+    assert main([str(bad), "--robot", "franka_panda", "-o", str(tmp_path / "c.json")]) == 2
+    assert capsys.readouterr().err.startswith(f"lvp execute: {bad} is not JSON (")
     reflect = tmp_path / "reflect.json"
     reflect.write_text(json.dumps({"rotation": np.diag([1.0, 1.0, -1.0]).tolist()}))
     assert main([str(trajectory), "--robot", "franka_panda", "--calibration", str(reflect)]) == 2
