@@ -24,6 +24,8 @@ from shared.webhook_targets import UnsafeWebhookTarget, resolve
 
 JSON_FIELDS = ("intrinsics", "calibration")
 DATA_URI = re.compile(r"^data:image/(png|jpeg|jpg|webp);base64,", re.IGNORECASE)
+WHITESPACE = re.compile(r"\s+")
+NOT_BASE64 = re.compile(r"[^A-Za-z0-9+/=]")
 MAX_DEPTH_BYTES = MAX_IMAGE_BYTES
 # Room for the other form fields besides the largest accepted files; base64 makes the JSON body 4/3 larger.
 MAX_PLAN_FORM_BYTES = MAX_IMAGE_BYTES + MAX_DEPTH_BYTES + 1024 * 1024
@@ -231,7 +233,13 @@ def _decode_data_uri(uri: str) -> bytes:
     match = DATA_URI.match(uri)
     if not match:
         raise FieldErrors([{"field": "image", "message": "must be a data URI: data:image/png;base64,..."}])
+    # Encoders that wrap lines (GNU base64 without -w0, Python's encodebytes: RFC 2045) or drop the padding are
+    # read as they meant; anything else outside the alphabet is named.
+    payload = WHITESPACE.sub("", uri[match.end() :])
+    payload += "=" * (-len(payload) % 4)
     try:
-        return base64.b64decode(uri[match.end() :], validate=True)
+        return base64.b64decode(payload, validate=True)
     except (binascii.Error, ValueError):
-        raise FieldErrors([{"field": "image", "message": "the data URI's base64 payload is malformed"}]) from None
+        stray = NOT_BASE64.search(payload)
+        why = f"{stray.group()!r} is not a base64 character" if stray else "its length cannot be base64's"
+        raise FieldErrors([{"field": "image", "message": f"the data URI's base64 payload is malformed: {why}"}]) from None

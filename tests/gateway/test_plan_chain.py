@@ -53,6 +53,20 @@ def test_json_body_with_data_uri(api: httpx.Client) -> None:
     assert plan["instructions"] == body["instruction"] and plan["num_stages"] == 2
 
 
+def test_data_uri_wrapped_or_unpadded_is_read(api: httpx.Client) -> None:
+    image = scene()
+    encoded = base64.b64encode(image).decode()
+    assert len(encoded) % 4 == 0 and encoded.endswith("=")  # else the unpadded case below would test nothing
+    for payload in (base64.encodebytes(image).decode(), encoded.rstrip("="), encoded.replace("A", "A\r\n", 3)):
+        response = api.post("/v1/plans", json={"image": "data:image/jpeg;base64," + payload, "instruction": "x"})
+        assert response.status_code == 202, response.text
+    urlsafe = base64.urlsafe_b64encode(image).decode()
+    assert "-" in urlsafe or "_" in urlsafe
+    response = api.post("/v1/plans", json={"image": "data:image/jpeg;base64," + urlsafe, "instruction": "x"})
+    assert response.status_code == 422
+    assert "the data URI's base64 payload is malformed: '" in response.json()["detail"]
+
+
 def test_queued_plan_cancels_and_its_jobs_never_start(api: httpx.Client, redis: Redis) -> None:
     plan = submit(api, 2).json()
     response = api.post(f"/v1/plans/{plan['id']}/cancel")
