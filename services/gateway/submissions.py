@@ -242,4 +242,6 @@ def _decode_data_uri(uri: str) -> bytes:
     except (binascii.Error, ValueError):
         stray = NOT_BASE64.search(payload)
         why = f"{stray.group()!r} is not a base64 character" if stray else "its length cannot be base64's"
-        raise FieldErrors([{"field": "image", "message": f"the data URI's base64 payload is malformed: {why}"}]) from None
+        raise FieldErrors(
+            [{"field": "image", "message": f"the data URI's base64 payload is malformed: {why}"}]
+        ) from None
