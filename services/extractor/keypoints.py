@@ -140,18 +140,19 @@ class HandKeypointDetector:
     ) -> tuple[list[list[Detection]], float]:
         """Every frame's detections, and the seconds spent inside MediaPipe."""
         landmarker = self._landmarker(num_hands)
-        count = len(frames)
         self._reset(landmarker, frames[0])
         spent = self._prime(landmarker, frames[0], fps)
         start = self._clock_ms
         out: list[list[Detection]] = []
         for i, frame in enumerate(frames):
+            # The clock moves past each timestamp before its call: a call or callback that raises (a cancel) leaves
+            # it ahead of every timestamp the landmarker has seen, so the next video's reset is later still.
+            self._clock_ms = start + _timestamp_ms(i + 1, fps)
             found, seconds = _detect(landmarker, frame, start + _timestamp_ms(i, fps), hand)
             out.append(found)
             spent += seconds
             if on_frame is not None:
                 on_frame(i)
-        self._clock_ms = start + _timestamp_ms(count, fps)
         return out, spent
 
     def _track_back(
@@ -187,8 +188,7 @@ class HandKeypointDetector:
             calls_left -= PRIME_FRAMES + 1
             frame = start - 1
             while frame >= 0 and picked[frame] is None and calls_left > 0:
-                found, seconds = _detect(landmarker, frames[frame], self._clock_ms, hand)
-                self._clock_ms += _timestamp_ms(1, fps)
+                found, seconds = _detect(landmarker, frames[frame], self._advance(_timestamp_ms(1, fps)), hand)
                 spent += seconds
                 calls_left -= 1
                 if on_frame is not None:
@@ -210,15 +210,19 @@ class HandKeypointDetector:
         image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(first))
         tick = time.perf_counter()
         for _ in range(PRIME_FRAMES):
-            landmarker.detect_for_video(image, self._clock_ms)
-            self._clock_ms += _timestamp_ms(1, fps)
+            landmarker.detect_for_video(image, self._advance(_timestamp_ms(1, fps)))
         return time.perf_counter() - tick
 
     def _reset(self, landmarker: vision.HandLandmarker, like: Iterable[np.ndarray]) -> None:
         blank = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.zeros_like(like))
         self._clock_ms += RESET_GAP_MS
-        landmarker.detect_for_video(blank, self._clock_ms)
-        self._clock_ms += RESET_GAP_MS
+        landmarker.detect_for_video(blank, self._advance(RESET_GAP_MS))
+
+    def _advance(self, step_ms: int) -> int:
+        """The clock's time for the next landmarker call, the clock moved `step_ms` past it first (see _run)."""
+        stamp = self._clock_ms
+        self._clock_ms += step_ms
+        return stamp
 
     def close(self) -> None:
         for landmarker in self._landmarkers.values():

@@ -167,3 +167,21 @@ def test_the_backward_passes_hold_the_progress_and_a_cancel_stops_them(extractor
     reported.clear()
     with pytest.raises(JobCanceled):
         extractor.observe(frames, stage.truth.fps, "right", cancel_after_the_forward_pass)
+
+
+def test_a_video_canceled_midway_leaves_the_next_one_as_it_would_be(extractor: Extractor) -> None:
+    """A worker keeps one landmarker, whose VIDEO mode wants every timestamp later than the last it saw. A cancel
+    two seconds into a video used to leave the detector's clock behind the landmarker's, and the worker's next
+    extraction failed with "Input timestamp must be monotonically increasing"."""
+    stage = make_stages(0, with_release=False)[0]
+    frames = decode_frames(stage.video)
+    before = extractor.detector.track(frames, stage.truth.fps, "right")
+
+    def cancel_at_frame_40(i: int) -> None:
+        if i == 40:
+            raise JobCanceled("canceled")
+
+    with pytest.raises(JobCanceled):
+        extractor.detector.track(frames, stage.truth.fps, "right", cancel_at_frame_40)
+    after = extractor.detector.track(frames, stage.truth.fps, "right")
+    assert np.array_equal(after.detected, before.detected) and np.array_equal(after.uv, before.uv)
