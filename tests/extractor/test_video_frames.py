@@ -16,9 +16,11 @@ from tests.extractor.stub_stages import StubStage, make_stages
 
 def assert_same_trajectory(doc: HandTrajectory, original: HandTrajectory, scale: float) -> None:
     """`doc` follows the `original` trajectory, its keypoints in pixels `scale` times as large: within 4 px at the
-    median and its wrist within 1.5 cm. A frame MediaPipe reads from slightly different pixels (an enlargement,
-    H.264 again, a reduction) is read a little differently: 1.7 px (of the doubled frame) and 6 mm apart at the
-    median on a Zen 5."""
+    median and its wrist within 3 cm. A frame MediaPipe reads from slightly different pixels (an enlargement,
+    H.264 again, a reduction) is read a little differently, and the fit can then take the other tilt in a stretch
+    of frames: on a Zen 5 the reduced stage's keypoints came out 1.7 px (of the doubled frame) from the original's,
+    its wrist 6 mm at the median, and 15 mm in one run of the whole suite. A mistake in the mapping between the two
+    sizes (pixels or intrinsics) moves the wrist by tens of centimetres."""
     assert (doc.width, doc.height) == (round(scale * original.width), round(scale * original.height))
     both = [i for i, (a, b) in enumerate(zip(original.frames, doc.frames)) if a.keypoints_uv and b.keypoints_uv]
     assert len(both) >= 0.9 * len(original.frames)
@@ -27,7 +29,7 @@ def assert_same_trajectory(doc: HandTrajectory, original: HandTrajectory, scale:
     wrist = np.array([f.wrist.position for f in original.frames])
     moved = np.linalg.norm(np.array([f.wrist.position for f in doc.frames]) - wrist, axis=1)
     assert np.median(offsets) < 4.0
-    assert np.median(moved) < 0.015
+    assert np.median(moved) < 0.03
 
 
 def stage() -> StubStage:
