@@ -3,6 +3,7 @@
 import io
 import json
 
+import cv2
 import httpx
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from shared.schemas.common import Intrinsics
 from shared.settings import Settings
 from shared.video import encode_mp4
 from tests.conftest import API_KEY
+from tests.extractor.stub_stages import make_stages
 from tests.gateway.test_plan_validation import assert_nothing_happened
 from tests.images import huge_png_header, scene
 from tests.test_plans_e2e import submit, wait
@@ -69,6 +71,27 @@ def test_extraction_of_a_user_video(client: httpx.Client, demo_video: bytes) -> 
     assert trajectory["intrinsics_source"] == "request" and trajectory["frame_count"] == 49
     assert client.get(done["links"]["commands"]).json()["robot"] == "g1_inspire"
     assert client.get(f"/v1/plans/{extraction_id}").status_code == 404  # an extraction is not a plan
+
+
+def test_a_depth_map_in_centimetres_is_not_used_and_the_status_says_why(client: httpx.Client) -> None:
+    stage = make_stages(0, with_release=False)[0]
+    millimetres = cv2.imdecode(np.frombuffer(stage.depth_png, np.uint8), cv2.IMREAD_UNCHANGED)
+    centimetres = cv2.imencode(".png", (millimetres // 10).astype(np.uint16))[1].tobytes()
+    k = stage.truth.intrinsics
+    response = client.post(
+        "/v1/extractions",
+        files=[
+            ("video", ("stage.mp4", stage.video, "video/mp4")),
+            ("depth", ("depth.png", centimetres, "image/png")),
+            ("intrinsics", (None, json.dumps({"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}))),
+            ("robot", (None, "none")),
+        ],
+    )
+    assert response.status_code == 202, response.text
+    done = wait(client, response.json()["id"], kind="extractions")
+    assert done["status"] == "succeeded", done["error"]
+    assert "is it in millimetres" in done["extraction"]["quality"]["depth_unused"]
+    assert client.get(done["links"]["trajectory"]).json()["depth_used"] is False
 
 
 def test_a_video_without_a_hand_fails_with_a_problem_detail(client: httpx.Client) -> None:

@@ -128,6 +128,7 @@ def build_trajectory(r: Reconstruction) -> HandTrajectory:
         reprojection_px=float(np.median(fit.residual_px[r.measured])),
         hand_length_m=fit.hand_length_m,
         depth_residual_m=depth.residual_m if depth is not None else None,
+        depth_unused=r.lifted.depth_unused,
         handedness_score=float(r.track.confidence[r.track.detected].mean()),
     )
     return HandTrajectory(

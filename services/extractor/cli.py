@@ -62,6 +62,8 @@ def summary(doc: HandTrajectory) -> str:
         f"({'flagged: ' if doc.camera_motion.flagged else ''}threshold {doc.camera_motion.threshold:.2f}), "
         f"grasp events {events}"
     )
+    if q.depth_unused is not None:
+        line += f"\nlvp extract: the depth map was not used: {q.depth_unused}"
     if q.handedness_score is not None and q.handedness_score < OTHER_HAND_SCORE:
         other = "left" if doc.hand == "right" else "right"
         line += (

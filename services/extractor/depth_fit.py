@@ -68,12 +68,21 @@ class DepthFit:
     """Pixels the fit used."""
 
 
+@dataclass(frozen=True)
+class DepthUnused:
+    """Why a depth map was not used, in words for the user."""
+
+    reason: str
+
+
 def fit_depth(
     keypoints: np.ndarray, uv: np.ndarray, hand_length_m: float, depth_m: np.ndarray, k: np.ndarray
-) -> DepthFit | None:
+) -> DepthFit | DepthUnused:
     """Where the depth map (H, W) in meters (0 = unknown) puts the hand fitted in the first frame (keypoints
     (21, 3), camera frame, meters, for a hand of `hand_length_m`; its 2D keypoints uv (21, 2), pixels), intrinsics
-    k (3, 3); None when too few of the hand's pixels have a depth, before or after the pose is refined."""
+    k (3, 3). Not used when too few of the hand's pixels have a depth, before or after the pose is refined, or when
+    the depth map puts the hand outside SCALE_RANGE of the prior's depth: a map in other units than millimetres (a
+    hand at a tenth of its depth), or of another image than this first frame."""
     radii = skeleton.SKIN_DEPTH_M * (hand_length_m / skeleton.HAND_LENGTH_M)
     u, v = _region(keypoints, radii, k, depth_m.shape)
     measured = depth_m[v, u]
@@ -84,18 +93,24 @@ def fit_depth(
     surface = surface_depth(rays, keypoints, radii)
     both = np.isfinite(surface)
     if both.sum() < MIN_PIXELS:
-        return None
+        return DepthUnused(f"{int(both.sum())} of the first frame's hand pixels have a depth, {MIN_PIXELS} needed")
     seen, model = measured[both], surface[both]
     lower, upper = SCALE_RANGE
-    start = float(np.clip(np.median(seen / model), lower + 1e-6, upper - 1e-6))
+    ratio = float(np.median(seen / model))
+    if not lower <= ratio <= upper:
+        return DepthUnused(
+            f"it puts the first frame's hand at {ratio:.2f} times the depth at which a hand of adult size looks as "
+            f"large ({lower:g}-{upper:g} taken): is it in millimetres, and of this video's first frame?"
+        )
+    start = float(np.clip(ratio, lower + 1e-6, upper - 1e-6))
     result = least_squares(
         lambda s: seen - s[0] * model, [start], bounds=([lower], [upper]), loss="soft_l1", f_scale=ROBUST_SCALE_M
     )
     posed, size = _refine_pose(keypoints, uv, radii, hand_length_m, float(result.x[0]), rays, measured, k)
     residual = measured - surface_depth(rays, posed, radii * size)
     residual = residual[np.isfinite(residual)]
-    if len(residual) < MIN_PIXELS:  # the refined hand slid off the depth map's hand: no depth explains it
-        return None
+    if len(residual) < MIN_PIXELS:
+        return DepthUnused("no pose of the hand explains its depth (the fitted hand slid off the hand it shows)")
     inliers = np.abs(residual) <= INLIER_M
     rms = float(np.sqrt(np.mean(residual[inliers] ** 2))) if inliers.any() else float(np.abs(residual).min())
     return DepthFit(posed[0], size, rms, len(residual))

@@ -50,6 +50,7 @@ def _extract(ctx: JobContext, extractor: Extractor) -> None:
                 detection_rate=doc.quality.detection_rate,
                 measured_fraction=doc.quality.measured_fraction,
                 handedness_score=doc.quality.handedness_score,
+                depth_unused=doc.quality.depth_unused,
             )
         }
     )

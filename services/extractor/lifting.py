@@ -26,7 +26,7 @@ import numpy as np
 
 from services.extractor import hand_skeleton, smoothing
 from services.extractor.closure_levels import Closures, closure_shifts
-from services.extractor.depth_fit import SCALE_RANGE, DepthFit, fit_depth
+from services.extractor.depth_fit import SCALE_RANGE, DepthFit, DepthUnused, fit_depth
 from services.extractor.hand_fit import HandFit, fit_hand
 from services.extractor.keypoints import HandTrack
 from shared.errors import InvalidInput
@@ -80,6 +80,8 @@ class LiftedHand:
     meters, and palm rotations; NaN where the hand was not tracked)."""
     depth: DepthFit | None
     """The first frame's depth fit, None without a usable depth map."""
+    depth_unused: str | None = None
+    """Why a depth map that was given was not used."""
 
     @property
     def keypoints(self) -> np.ndarray:
@@ -136,11 +138,13 @@ def lift(
     if len(start):
         medians[start] = np.median(levelled[start])
     fit = fit.moved_along_rays(np.exp(shifts + np.where(fit.measured, medians - levelled, 0.0)))
-    depth = None
-    if depth_m is not None and fit.measured[0]:
-        depth = fit_depth(fit.keypoints[0], track.uv[0], fit.hand_length_m, depth_m, k)
-    if depth is None:
+    if depth_m is None:
         return LiftedHand(fit, None)
+    if not fit.measured[0]:
+        return LiftedHand(fit, None, "the hand model did not explain the first frame's keypoints")
+    depth = fit_depth(fit.keypoints[0], track.uv[0], fit.hand_length_m, depth_m, k)
+    if isinstance(depth, DepthUnused):
+        return LiftedHand(fit, None, depth.reason)
     scale = depth.wrist[2] / fit.keypoints[0, 0, 2]
     return LiftedHand(fit.scaled(float(np.clip(scale, *SCALE_RANGE))), depth)
 

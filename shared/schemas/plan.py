@@ -208,6 +208,7 @@ class ExtractionQuality(Contract):
     handedness_score: float | None = Field(
         None, ge=0, le=1, description="MediaPipe's score for the requested hand (see the trajectory's quality)."
     )
+    depth_unused: str | None = Field(None, description="Why the depth map given was not used (see the trajectory's).")
 
 
 class JobState(Contract):

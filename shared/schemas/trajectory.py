@@ -182,6 +182,11 @@ class Quality(Contract):
         description="With a depth map: RMS difference between it "
         "and the fitted hand's surface over the hand's pixels (inliers), meters.",
     )
+    depth_unused: str | None = Field(
+        None,
+        description="With a depth map that was not used (`depth_used` false): why, e.g. one in other units than "
+        "millimetres, which puts the hand at a tenth of the depth its size in the image gives.",
+    )
     handedness_score: Fraction | None = Field(
         None,
         description="MediaPipe's handedness score for the requested hand, mean over the detected frames. Below "
@@ -201,8 +206,9 @@ class HandTrajectory(Contract):
     depth_used: bool = Field(
         False,
         description="The first frame's depth map set the hand's depth. False without one, and with one where the "
-        "hand model did not explain the first frame's keypoints (the hand not seen there, or seen too poorly) or "
-        "too few of the hand's pixels had a depth.",
+        "hand model did not explain the first frame's keypoints (the hand not seen there, or seen too poorly), too "
+        "few of the hand's pixels had a depth, or the depth map put the hand outside 0.6-1.6 times the depth at "
+        "which an adult hand looks as large (other units, another image): `quality.depth_unused` says which.",
     )
     hand: HandSide
     frames: list[TrajectoryFrame]

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -42,6 +43,22 @@ def test_writes_the_trajectory_with_intrinsics_and_depth(stage_files: tuple[Path
     assert "49 frames" in result.stderr
     assert doc.camera_motion is not None
     assert f"camera motion {doc.camera_motion.score:.2f} px of flow (threshold 1.00)" in result.stderr
+
+
+def test_a_depth_map_in_centimetres_is_not_used_and_says_why(
+    stage_files: tuple[Path, Path, str], tmp_path: Path
+) -> None:
+    video, depth, intrinsics = stage_files
+    millimetres = cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)
+    centimetres = tmp_path / "depth_cm.png"
+    cv2.imwrite(str(centimetres), (millimetres // 10).astype(np.uint16))
+    out = tmp_path / "trajectory.json"
+    result = lvp_extract(str(video), "--intrinsics", intrinsics, "--depth", str(centimetres), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    doc = HandTrajectory.model_validate_json(out.read_text())
+    assert not doc.depth_used and doc.quality is not None and doc.quality.depth_unused is not None
+    assert "lvp extract: the depth map was not used: it puts the first frame's hand at 0.1" in result.stderr
+    assert "is it in millimetres" in result.stderr
 
 
 def test_default_intrinsics_to_standard_output(stage_files: tuple[Path, Path, str]) -> None:

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from services.extractor import hand_skeleton as skeleton
-from services.extractor.depth_fit import fit_depth, surface_depth
+from services.extractor.depth_fit import DepthFit, DepthUnused, fit_depth, surface_depth
 from services.extractor.hand_fit import fit_hand
 from services.extractor.keypoints import HandTrack
 from services.extractor.lifting import LiftConfig, LiftedHand, camera_matrix, decode_depth_png, lift
@@ -192,7 +192,7 @@ def test_first_frame_depth_undoes_a_tilt_the_keypoints_misread(axis: list[float]
     tilted = 1.1 * ((truth[0] - centre) @ Rotation.from_rotvec(np.radians(15) * np.array(axis)).as_matrix().T + centre)
     depth = rendered_depth(truth[0], skeleton.HAND_LENGTH_M)
     fit = fit_depth(tilted, track_of(truth).uv[0], skeleton.HAND_LENGTH_M, depth, K)
-    assert fit is not None
+    assert isinstance(fit, DepthFit)
     np.testing.assert_allclose(fit.wrist, truth[0, 0], atol=4e-3)
     assert abs(tilted[0, 2] - truth[0, 0, 2]) > 0.02
     # The hand's size undone as well, and its surface on the depth map's to within 2 mm over the hand's area.
@@ -205,8 +205,24 @@ def test_depth_needs_enough_of_the_hands_pixels() -> None:
     depth = rendered_depth(truth[0], skeleton.HAND_LENGTH_M)
     sparse = np.zeros_like(depth)
     sparse[::40, ::40] = depth[::40, ::40]
-    assert fit_depth(truth[0], track_of(truth).uv[0], skeleton.HAND_LENGTH_M, sparse, K) is None
-    assert not lift(track_of(truth), K, "right", FPS, sparse).depth_used
+    unused = fit_depth(truth[0], track_of(truth).uv[0], skeleton.HAND_LENGTH_M, sparse, K)
+    assert isinstance(unused, DepthUnused) and "hand pixels have a depth, 30 needed" in unused.reason
+    lifted = lift(track_of(truth), K, "right", FPS, sparse)
+    assert not lifted.depth_used and lifted.depth_unused == unused.reason
+
+
+@pytest.mark.parametrize("unit", [0.1, 0.01])
+def test_a_depth_map_in_other_units_is_not_used(unit: float) -> None:
+    """Centimetres or decimetres where millimetres go: the map puts the hand at a tenth (a hundredth) of its depth,
+    which the scale was clamped to 0.6 of the prior's before, with depth_used true. Now it is not used, and the
+    reason asks about the units."""
+    truth = model_hand()
+    depth = unit * rendered_depth(truth[0], skeleton.HAND_LENGTH_M)
+    lifted = lift(track_of(truth), K, "right", FPS, depth)
+    assert not lifted.depth_used
+    assert lifted.depth_unused is not None and "is it in millimetres" in lifted.depth_unused
+    np.testing.assert_allclose(lifted.keypoints, lift(track_of(truth), K, "right", FPS).keypoints)
+    assert lift(track_of(truth), K, "right", FPS).depth_unused is None
 
 
 def test_a_depth_map_of_noise_is_not_used() -> None:
@@ -215,7 +231,7 @@ def test_a_depth_map_of_noise_is_not_used() -> None:
     truth = model_hand()
     noise = np.random.default_rng(0).uniform(0.0, 65.535, (480, 832))
     lifted = lift(track_of(truth), K, "right", FPS, noise)
-    assert not lifted.depth_used and lifted.measured.all()
+    assert not lifted.depth_used and lifted.depth_unused is not None and lifted.measured.all()
     np.testing.assert_allclose(lifted.keypoints, lift(track_of(truth), K, "right", FPS).keypoints)
 
 
@@ -234,6 +250,7 @@ def test_depth_is_not_used_when_the_first_frame_has_no_hand() -> None:
         rendered_depth(truth[0], skeleton.HAND_LENGTH_M),
     )
     assert not lifted.depth_used and lifted.measured[1:].all()
+    assert lifted.depth_unused == "the hand model did not explain the first frame's keypoints"
 
 
 def test_depth_png_is_checked() -> None:
