@@ -44,16 +44,7 @@ def _extract(ctx: JobContext, extractor: Extractor) -> None:
     ctx.put(TRAJECTORY, doc.model_dump_json(by_alias=True).encode())
     assert doc.quality is not None
     # The job's state carries the quality into the status document once the job succeeds.
-    ctx.state = ctx.state.model_copy(
-        update={
-            "quality": ExtractionQuality(
-                detection_rate=doc.quality.detection_rate,
-                measured_fraction=doc.quality.measured_fraction,
-                handedness_score=doc.quality.handedness_score,
-                depth_unused=doc.quality.depth_unused,
-            )
-        }
-    )
+    ctx.state = ctx.state.model_copy(update={"quality": ExtractionQuality.of(doc.quality)})
     ctx.progress(1.0)
 
 

@@ -55,7 +55,8 @@ def _body_too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
 
 
 def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-    return _lvp_error(request, FieldErrors.of(exc.errors()) if exc.errors() else InvalidInput("invalid request"))
+    errors = exc.errors()
+    return _lvp_error(request, FieldErrors.of(errors) if errors else InvalidInput("invalid request"))
 
 
 def _redis_down(request: Request, exc: Exception) -> JSONResponse:

@@ -21,6 +21,7 @@ from shared.schemas.common import (
     not_bool,
 )
 from shared.schemas.stage import CandidateScore
+from shared.schemas.trajectory import Quality
 from shared.webhook_targets import MAX_URL_CHARS, check_syntax
 
 Status = Literal["queued", "running", "succeeded", "failed", "canceled"]
@@ -209,6 +210,11 @@ class ExtractionQuality(Contract):
         None, ge=0, le=1, description="MediaPipe's score for the requested hand (see the trajectory's quality)."
     )
     depth_unused: str | None = Field(None, description="Why the depth map given was not used (see the trajectory's).")
+
+    @classmethod
+    def of(cls, quality: Quality) -> "ExtractionQuality":
+        """The fields of a trajectory's quality that the status document shows."""
+        return cls.model_validate(quality.model_dump(include=set(cls.model_fields)))
 
 
 class JobState(Contract):
